@@ -1,0 +1,265 @@
+"""Physical parameters of a quadrotor airframe (``equations.md`` sections 2 and 8).
+
+Frames: inertial North-East-Down, body Front-Right-Down; thrust acts along ``-R e3``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["QuadrotorParams", "quad_x_geometry"]
+
+
+def quad_x_geometry(arm_length: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rotor positions (4, 3) in FRD and spin directions (4,) for a quad-X airframe.
+
+    ``arm_length`` is the distance ``d`` from the centre to each rotor (m); each rotor sits at
+    ``l = d sqrt(2)/2`` along both body axes. Order (PX4's): front-right, rear-left, front-left,
+    rear-right; the first two spin with ``s = +1``, the others ``s = -1``.
+    """
+    l = arm_length * math.sqrt(2.0) / 2.0
+    positions = np.array([[l, l, 0.0], [-l, -l, 0.0], [l, -l, 0.0], [-l, l, 0.0]])
+    spins = np.array([1.0, 1.0, -1.0, -1.0])
+    return positions, spins
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class QuadrotorParams:
+    """Parameters of one quadrotor. Validated at construction (``ValueError`` naming the field).
+
+    Attributes:
+        mass: total mass (kg), > 0.
+        inertia: 3x3 body inertia about the centre of mass (kg m^2), symmetric positive definite
+            and physically realizable (principal moments satisfy ``J_i + J_j >= J_k``).
+        gravity: gravitational acceleration (m/s^2), > 0; acts along ``+e3`` (down).
+        arm_length: centre-to-rotor distance ``d`` (m), > 0 (informational; geometry below).
+        rotor_positions: (4, 3) rotor positions in the body FRD frame (m).
+        rotor_spins: (4,) spin directions ``s_i = +-1``; rotor ``i`` adds ``-s_i k_tau/k_f f_i``
+            of yaw torque.
+        k_f: thrust coefficient, ``f_i = k_f n_i^2`` (N / (rad/s)^2), > 0.
+        k_tau: drag-torque coefficient, ``tau_i = k_tau n_i^2`` (N m / (rad/s)^2), >= 0.
+        rotor_speed_min, rotor_speed_max: rotor speed limits (rad/s), ``0 <= min < max``.
+        motor_time_constant: first-order motor lag ``1/k_m`` (s), >= 0; 0 is a static map.
+        drag_coefficients: (3,) linear body-frame drag ``f_drag = -R diag(c) R^T v`` (N s/m), >= 0.
+        rotor_radius: rotor radius (m), informational.
+        name: airframe name.
+    """
+
+    mass: float
+    inertia: np.ndarray
+    gravity: float = 9.8
+    arm_length: float = 0.0624
+    rotor_positions: np.ndarray | None = None
+    rotor_spins: np.ndarray | None = None
+    k_f: float = 4.72e-8
+    k_tau: float = 1.14e-10
+    rotor_speed_min: float = 372.0
+    rotor_speed_max: float = 2631.0
+    motor_time_constant: float = 0.0
+    drag_coefficients: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rotor_radius: float = 0.033
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        _positive("mass", self.mass)
+        _positive("gravity", self.gravity)
+        _positive("arm_length", self.arm_length)
+        _positive("k_f", self.k_f)
+        _nonnegative("k_tau", self.k_tau)
+        _nonnegative("rotor_speed_min", self.rotor_speed_min)
+        _positive("rotor_speed_max", self.rotor_speed_max)
+        _nonnegative("motor_time_constant", self.motor_time_constant)
+        _nonnegative("rotor_radius", self.rotor_radius)
+        if not self.rotor_speed_min < self.rotor_speed_max:
+            raise ValueError(
+                f"rotor_speed_min ({self.rotor_speed_min}) must be below rotor_speed_max "
+                f"({self.rotor_speed_max})"
+            )
+        set_("inertia", _frozen(validate_inertia(self.inertia, "inertia")))
+        if self.rotor_positions is None or self.rotor_spins is None:
+            pos, spins = quad_x_geometry(self.arm_length)
+            set_("rotor_positions", pos if self.rotor_positions is None else self.rotor_positions)
+            set_("rotor_spins", spins if self.rotor_spins is None else self.rotor_spins)
+        pos = np.asarray(self.rotor_positions, dtype=np.float64)
+        if pos.shape != (4, 3) or not np.all(np.isfinite(pos)):
+            raise ValueError(f"rotor_positions must be a finite (4, 3) array, got shape {pos.shape}")
+        spins = np.asarray(self.rotor_spins, dtype=np.float64)
+        if spins.shape != (4,) or not np.all(np.abs(spins) == 1.0):
+            raise ValueError(f"rotor_spins must be 4 values of +1 or -1, got {self.rotor_spins!r}")
+        drag = np.asarray(self.drag_coefficients, dtype=np.float64)
+        if drag.shape != (3,) or not np.all(np.isfinite(drag)) or np.any(drag < 0):
+            raise ValueError(f"drag_coefficients must be 3 finite values >= 0, got {drag!r}")
+        set_("rotor_positions", _frozen(pos))
+        set_("rotor_spins", _frozen(spins))
+        set_("drag_coefficients", _frozen(drag))
+        A = self._allocation()
+        if abs(np.linalg.det(A)) < 1e-18:
+            raise ValueError("rotor_positions and rotor_spins give a singular allocation matrix")
+
+    # ----------------------------------------------------------------------------------------
+    @classmethod
+    def mambo(cls, **overrides) -> "QuadrotorParams":
+        """Parrot Mambo, the paper's airframe (MathWorks' Quadcopter Project; eqs. sheet s. 8)."""
+        values = dict(
+            name="mambo",
+            mass=0.063,
+            inertia=np.diag([5.82857e-5, 7.16914e-5, 1.0e-4]),
+            gravity=9.8,
+            arm_length=0.0624,
+            k_f=4.72e-8,
+            k_tau=1.14e-10,
+            rotor_speed_min=372.0,
+            rotor_speed_max=2631.0,
+            motor_time_constant=0.0,
+            rotor_radius=0.033,
+        )
+        values.update(overrides)
+        return cls(**values)
+
+    @classmethod
+    def crazyflie(cls, **overrides) -> "QuadrotorParams":
+        """Bitcraze Crazyflie 2.x (Förster 2015 system identification; 21.7k rpm maximum)."""
+        values = dict(
+            name="crazyflie",
+            mass=0.027,
+            inertia=np.diag([1.4e-5, 1.4e-5, 2.17e-5]),
+            gravity=9.81,
+            arm_length=0.046,
+            k_f=2.88e-8,
+            k_tau=7.24e-10,
+            rotor_speed_min=400.0,
+            rotor_speed_max=2272.0,
+            motor_time_constant=0.03,
+            rotor_radius=0.0231,
+        )
+        values.update(overrides)
+        return cls(**values)
+
+    def replace(self, **changes) -> "QuadrotorParams":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    # ----------------------------------------------------------------------------------------
+    def _allocation(self) -> np.ndarray:
+        pos, spins = self.rotor_positions, self.rotor_spins
+        return np.vstack(
+            [np.ones(4), -pos[:, 1], pos[:, 0], -spins * (self.k_tau / self.k_f)]
+        )
+
+    @property
+    def allocation_matrix(self) -> np.ndarray:
+        """``A`` with ``[f, tau_x, tau_y, tau_z] = A @ rotor_thrusts`` (FRD body frame)."""
+        return self._allocation()
+
+    @property
+    def allocation_inverse(self) -> np.ndarray:
+        """``A^-1``: rotor thrusts (N) for a wrench ``[f, tau_x, tau_y, tau_z]``."""
+        return np.linalg.inv(self._allocation())
+
+    @property
+    def weight(self) -> float:
+        """``m g`` (N)."""
+        return self.mass * self.gravity
+
+    @property
+    def rotor_thrust_min(self) -> float:
+        """Thrust of one rotor at ``rotor_speed_min`` (N)."""
+        return self.k_f * self.rotor_speed_min**2
+
+    @property
+    def rotor_thrust_max(self) -> float:
+        """Thrust of one rotor at ``rotor_speed_max`` (N)."""
+        return self.k_f * self.rotor_speed_max**2
+
+    @property
+    def max_thrust(self) -> float:
+        """Collective thrust with every rotor at ``rotor_speed_max`` (N)."""
+        return 4.0 * self.rotor_thrust_max
+
+    @property
+    def min_thrust(self) -> float:
+        """Collective thrust with every rotor at ``rotor_speed_min`` (N)."""
+        return 4.0 * self.rotor_thrust_min
+
+    @property
+    def thrust_to_weight(self) -> float:
+        return self.max_thrust / self.weight
+
+    @property
+    def hover_rotor_speed(self) -> float:
+        """Rotor speed at which four equal rotors carry the weight (rad/s)."""
+        return math.sqrt(self.weight / (4.0 * self.k_f))
+
+    @property
+    def hover_thrust(self) -> float:
+        return self.weight
+
+    @property
+    def max_torque(self) -> np.ndarray:
+        """Largest ``|tau|`` per body axis (N m) the rotors produce about the mid thrust, with the
+        other two torques zero: ``0.5 sum_i |A[k, i]| (f_max - f_min)``."""
+        A = self._allocation()
+        span = self.rotor_thrust_max - self.rotor_thrust_min
+        return 0.5 * np.abs(A[1:]).sum(axis=1) * span
+
+    @property
+    def inertia_inv(self) -> np.ndarray:
+        return np.linalg.inv(self.inertia)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, QuadrotorParams):
+            return NotImplemented
+        for f in dataclasses.fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if not np.array_equal(a, b):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+def _positive(name: str, value) -> None:
+    if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+
+
+def _nonnegative(name: str, value) -> None:
+    if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def validate_inertia(inertia, name: str = "inertia") -> np.ndarray:
+    """Return ``inertia`` as a float64 (3, 3) array, or raise ``ValueError`` naming ``name``
+    unless it is finite, symmetric, positive definite and satisfies the triangle inequality of
+    principal moments (a rigid body's ``J_i + J_j >= J_k``)."""
+    J = np.asarray(inertia, dtype=np.float64)
+    if J.shape != (3, 3):
+        raise ValueError(f"{name} must be a 3x3 matrix, got shape {J.shape}")
+    if not np.all(np.isfinite(J)):
+        raise ValueError(f"{name} must be finite, got {J!r}")
+    scale = np.abs(J).max()
+    if scale == 0 or not np.allclose(J, J.T, rtol=0.0, atol=1e-9 * scale):
+        raise ValueError(f"{name} must be symmetric, got {J!r}")
+    J = 0.5 * (J + J.T)
+    eig = np.linalg.eigvalsh(J)
+    if eig[0] <= 0:
+        raise ValueError(f"{name} must be positive definite, eigenvalues {eig}")
+    if eig[0] + eig[1] < eig[2] * (1.0 - 1e-9):
+        raise ValueError(
+            f"{name} is not a rigid body's inertia: principal moments {eig} violate J1 + J2 >= J3"
+        )
+    return J
