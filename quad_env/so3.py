@@ -160,27 +160,26 @@ def jacobian_into(p0: float, p1: float, p2: float, inverse: bool, out: np.ndarra
     out[2, 1] = A * p0 + B * p1 * p2
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def orthonormalize_into(R: np.ndarray) -> None:
     """One Newton step of the polar decomposition, ``R <- R (3 I - R^T R) / 2``, in place.
 
     Quadratically convergent: an input off SO(3) by ``e`` comes back off by ``O(e^2)``.
+    Written with scalars so that hot loops allocate nothing.
     """
-    S = np.empty((3, 3))
+    s00 = 1.5 - 0.5 * (R[0, 0] * R[0, 0] + R[1, 0] * R[1, 0] + R[2, 0] * R[2, 0])
+    s11 = 1.5 - 0.5 * (R[0, 1] * R[0, 1] + R[1, 1] * R[1, 1] + R[2, 1] * R[2, 1])
+    s22 = 1.5 - 0.5 * (R[0, 2] * R[0, 2] + R[1, 2] * R[1, 2] + R[2, 2] * R[2, 2])
+    s01 = -0.5 * (R[0, 0] * R[0, 1] + R[1, 0] * R[1, 1] + R[2, 0] * R[2, 1])
+    s02 = -0.5 * (R[0, 0] * R[0, 2] + R[1, 0] * R[1, 2] + R[2, 0] * R[2, 2])
+    s12 = -0.5 * (R[0, 1] * R[0, 2] + R[1, 1] * R[1, 2] + R[2, 1] * R[2, 2])
     for i in range(3):
-        for j in range(3):
-            acc = 0.0
-            for k in range(3):
-                acc += R[k, i] * R[k, j]
-            S[i, j] = -0.5 * acc
-        S[i, i] += 1.5
-    T = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            T[i, j] = R[i, 0] * S[0, j] + R[i, 1] * S[1, j] + R[i, 2] * S[2, j]
-    for i in range(3):
-        for j in range(3):
-            R[i, j] = T[i, j]
+        a0 = R[i, 0]
+        a1 = R[i, 1]
+        a2 = R[i, 2]
+        R[i, 0] = a0 * s00 + a1 * s01 + a2 * s02
+        R[i, 1] = a0 * s01 + a1 * s11 + a2 * s12
+        R[i, 2] = a0 * s02 + a1 * s12 + a2 * s22
 
 
 # --------------------------------------------------------------------------------------------
