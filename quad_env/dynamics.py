@@ -178,10 +178,12 @@ def mix_wrench(prm, f, tx, ty_, tz, n_cmd_out, work):
 
 
 @nb.njit(inline="always", **_JIT)
-def _rhs(y, prm, n_cmd, ideal, wrench_cmd, fe, te, dy):
-    """Time derivative of the packed state ``y`` into ``dy``."""
+def _rhs(y, prm, n_cmd, const_wrench, wrench_cmd, fe, te, dy):
+    """Time derivative of the packed state ``y`` into ``dy``; with ``const_wrench`` the
+    wrench ``wrench_cmd`` acts and the rotor speeds are frozen, else it comes from the rotor
+    speeds in ``y`` and their lag towards ``n_cmd``."""
     m = prm[P_MASS]
-    if ideal:
+    if const_wrench:
         f = wrench_cmd[0]
         tq0 = wrench_cmd[1]
         tq1 = wrench_cmd[2]
@@ -302,9 +304,15 @@ def advance_vehicle(x, prm, cmd, mode, fe, te, dt, substeps, scratch, wrench_out
     else:
         for i in range(4):
             ncmd_out[i] = 0.0
+    # With static motors (or ideal actuators) the wrench is constant over the period: compute
+    # it once and let the RHS skip the rotor model.
+    const_wrench = ideal or prm[P_TAU] <= 0.0
+    wrench = cmd
     if not ideal and prm[P_TAU] <= 0.0:
         for i in range(4):
             x[S_ROTOR + i] = ncmd_out[i]
+        wrench = scratch[5, 8:12]
+        _applied_wrench(x, prm, False, cmd, wrench)
     k1 = scratch[0]
     k2 = scratch[1]
     k3 = scratch[2]
@@ -313,22 +321,22 @@ def advance_vehicle(x, prm, cmd, mode, fe, te, dt, substeps, scratch, wrench_out
     h = dt / substeps
     R = x[S_ROT : S_ROT + 9].reshape((3, 3))
     for _ in range(substeps):
-        _rhs(x, prm, ncmd_out, ideal, cmd, fe, te, k1)
+        _rhs(x, prm, ncmd_out, const_wrench, wrench, fe, te, k1)
         for j in range(STATE_DIM):
             yt[j] = x[j] + 0.5 * h * k1[j]
-        _rhs(yt, prm, ncmd_out, ideal, cmd, fe, te, k2)
+        _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k2)
         for j in range(STATE_DIM):
             yt[j] = x[j] + 0.5 * h * k2[j]
-        _rhs(yt, prm, ncmd_out, ideal, cmd, fe, te, k3)
+        _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k3)
         for j in range(STATE_DIM):
             yt[j] = x[j] + h * k3[j]
-        _rhs(yt, prm, ncmd_out, ideal, cmd, fe, te, k4)
+        _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k4)
         for j in range(STATE_DIM):
             x[j] += (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         orthonormalize_into(R)
     _applied_wrench(x, prm, ideal, cmd, wrench_out)
     # specific force: R^T (v_dot - g e3) = -(f/m) e3 + R^T (f_ext + f_drag) / m
-    _rhs(x, prm, ncmd_out, ideal, cmd, fe, te, k1)
+    _rhs(x, prm, ncmd_out, const_wrench, wrench, fe, te, k1)
     a0 = k1[S_VEL]
     a1 = k1[S_VEL + 1]
     a2 = k1[S_VEL + 2] - prm[P_G]

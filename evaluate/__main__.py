@@ -1,0 +1,31 @@
+"""Command line: ``python -m evaluate {paper,bench,compare} ...``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m evaluate", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    b = sub.add_parser("bench", help="throughput benchmarks")
+    b.add_argument("which", nargs="?", default="all", help="plant | env | policy | loop | all")
+    b.add_argument("--quick", action="store_true", help="small sizes and short repeats (CI)")
+    b.add_argument("--json", dest="json_path", default=None, help="write the results as JSON here")
+    b.add_argument("--peers", action="store_true", help="also run peer simulators when installed")
+
+    args = parser.parse_args(argv)
+    if args.command == "bench":
+        from evaluate import bench
+
+        if args.peers and not hasattr(bench, "run_peers"):
+            print("[bench] --peers: peer benchmarks are not available in this version")
+        bench.run_bench(args.which, quick=args.quick, json_path=args.json_path)
+        return 0
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,62 @@
+"""Compile every numba kernel once, filling the on-disk cache: ``python -m quad_env.warmup``.
+
+The first call of each kernel compiles it (tens of seconds in all on a cold cache); later
+processes load the cached machine code. CI runs this before the tests so that test workers
+never race to write the cache.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+
+import numpy as np
+
+# Modules whose import or first call compiles kernels; optional ones are skipped if absent.
+_MODULES = ["quad_env.so3", "quad_env.rng", "quad_env.dynamics", "quad_env.trajectories",
+            "quad_env.sensors", "quad_env.envs", "policies"]
+
+
+def main() -> None:
+    t0 = time.perf_counter()
+    for name in _MODULES:
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:  # a module that does not exist yet in this checkout
+            print(f"[warmup] skip {name}: {exc}")
+    from quad_env import QuadrotorParams, so3
+    from quad_env.dynamics import Plant
+
+    so3.log(so3.exp(np.array([[0.1, 0.2, 0.3]])))
+    so3.left_jacobian_inv(np.zeros((1, 3)))
+    for n in (1, 300):
+        plant = Plant(QuadrotorParams.mambo(), n)
+        plant.step_wrench(np.full(n, 0.6), np.zeros((n, 3)))
+        plant.step_rotor_speeds(np.full((n, 4), 1800.0))
+    try:
+        import gymnasium as gym
+
+        import quad_env  # noqa: F401  (registers the environments)
+
+        for env_id in [k for k in gym.registry if k.startswith("quad_env/")]:
+            env = gym.make(env_id)
+            env.reset(seed=0)
+            env.step(env.action_space.sample())
+            env.close()
+            venv = gym.make_vec(env_id, num_envs=2)
+            venv.reset(seed=0)
+            venv.step(venv.action_space.sample())
+            venv.close()
+    except Exception as exc:  # environments not available: plant kernels are still warm
+        print(f"[warmup] environments skipped: {exc}")
+    try:
+        from policies import warmup as policy_warmup  # type: ignore[attr-defined]
+
+        policy_warmup()
+    except (ImportError, AttributeError):
+        pass
+    print(f"[warmup] done in {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
