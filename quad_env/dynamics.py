@@ -349,9 +349,10 @@ def advance_vehicle(x, prm, cmd, mode, fe, te, dt, substeps, scratch, wrench_out
 def _step_batch(state, prm, cmd, mode, fe, te, dt, substeps, wrench_out, sat_out, sf_out, ncmd_out, bad_out):
     n = state.shape[0]
     nblocks = min(n, 64)
+    size = (n + nblocks - 1) // nblocks
     for b in nb.prange(nblocks):
         scratch = np.empty((6, STATE_DIM))
-        for i in range(b, n, nblocks):
+        for i in range(b * size, min(n, (b + 1) * size)):
             ok = True
             for k in range(4):
                 if not math.isfinite(cmd[i, k]):
