@@ -90,6 +90,7 @@ __all__ = [
     "decode",
     "make_trajectory",
     "trajectory_names",
+    "warmup",
 ]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
@@ -1115,3 +1116,20 @@ def make_trajectory(name: str, **kw) -> Trajectory:
             f"unknown trajectory {name!r}; known trajectories: {', '.join(_FACTORIES)}"
         ) from None
     return factory(**kw)
+
+
+def warmup() -> None:
+    """Compile (or load from the cache) every kernel with the argument types the environments
+    use: ``eval_traj_batch``, ``sample_random_smooth_into`` with (3,) and (N, 3) ``p0``, and
+    the single-trajectory path of ``evaluate`` and ``RandomSmooth.sample``."""
+    n = 2
+    codes = np.empty(n, dtype=np.int64)
+    coeffs = np.empty((n, TRAJ_PARAMS))
+    seeds = np.zeros(n, dtype=np.uint64)
+    sample_random_smooth_into(seeds, seeds, 2.0, 3.0, np.zeros(3), codes, coeffs)
+    sample_random_smooth_into(seeds, seeds, 2.0, 3.0, np.zeros((n, 3)), codes, coeffs)
+    out = np.empty((n, TRAJ_OUT))
+    eval_traj_batch(codes, coeffs, np.zeros(n), out)
+    eval_traj_into(np.int64(CODE_HOVER), coeffs[0], 0.0, out[0])
+    for traj in (Hover(), EllipticalHelix(), Figure8(), Flip(), RandomSmooth.sample(0, 0)):
+        traj.evaluate(0.0)
