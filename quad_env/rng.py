@@ -62,11 +62,17 @@ def uniform(seed, episode, step, index):
     return (float(hash4(seed, episode, step, index) >> _S11) + 1.0) * _TWO_M53
 
 
+_NORMAL_DOMAIN = np.uint64(1 << 63)
+_ONE = np.uint64(1)
+
+
 @nb.njit(**_JIT)
 def normal(seed, episode, step, index):
-    """Standard normal draw (Box-Muller, consuming indices ``2 index`` and ``2 index + 1``)."""
-    u1 = uniform(seed, episode, step, 2 * index)
-    u2 = uniform(seed, episode, step, 2 * index + 1)
+    """Standard normal draw (Box-Muller). Its two uniforms live in their own index domain
+    (top bit set), so ``normal(i)`` never shares numbers with ``uniform(j)`` for any i, j."""
+    k = np.uint64(index) << _ONE
+    u1 = uniform(seed, episode, step, _NORMAL_DOMAIN | k)
+    u2 = uniform(seed, episode, step, _NORMAL_DOMAIN | (k + _ONE))
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 

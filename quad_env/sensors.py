@@ -228,7 +228,9 @@ def pose_measure_into(
 
 
 @nb.njit(**_PJIT)
-def pose_measure_batch(position, velocity, rotation, prm, seeds, episodes, steps, p_out, v_out, R_out):
+def pose_measure_batch(
+    position, velocity, rotation, prm, seeds, episodes, steps, p_out, v_out, R_out
+):
     """Batched ``pose_measure_into``: (N,3), (N,3), (N,3,3), prm (N,POSE_NPARAM), uint64 (N,)."""
     for i in nb.prange(position.shape[0]):
         pose_measure_into(
@@ -256,8 +258,26 @@ def _orthonormalize_inplace(R):
 
 
 @nb.njit(**_JIT)
-def cf_update_into(R_hat, b_hat, gyro, accel, heading, use_heading, prm, work):
+def _rotate_right_inplace(R, p0, p1, p2, work):
+    """``R <- R exp(hat(p))`` (``work``: 3x3 scratch)."""
+    exp_into(p0, p1, p2, work)
+    for i in range(3):
+        r0 = R[i, 0]
+        r1 = R[i, 1]
+        r2 = R[i, 2]
+        for j in range(3):
+            R[i, j] = r0 * work[0, j] + r1 * work[1, j] + r2 * work[2, j]
+
+
+@nb.njit(**_JIT)
+def cf_update_into(R_hat, b_hat, gyro, accel, heading, use_heading, propagate, prm, work):
     """One complementary-filter step for one vehicle; returns the accelerometer weight in [0, 1].
+
+    Timing: ``R_hat`` holds the estimate at the previous sample time ``t - dt``; the samples are
+    taken at ``t``; on return ``R_hat`` is the estimate at ``t``. The gyro sample integrates the
+    elapsed period (exact when the body rates are constant over it), then the accelerometer and
+    heading at ``t`` correct the prediction. With ``propagate=False`` (the first sample after a
+    reset, whose estimate already refers to ``t``) the gyro step is skipped.
 
     Args:
         R_hat: float64 (3,3), in/out attitude estimate (body->inertial).
@@ -267,26 +287,34 @@ def cf_update_into(R_hat, b_hat, gyro, accel, heading, use_heading, prm, work):
         heading: float64 (3,3), a measured attitude (e.g. the pose sensor's) whose heading is
             used; ignored unless ``use_heading``.
         use_heading: bool.
+        propagate: bool, integrate the gyro (False only right after a reset).
         prm: float64 (CF_NPARAM,), ``[dt (s), k_a (rad/s), k_h (rad/s), k_i (1/s^2),
             accel_gate (m/s^2), g (m/s^2), bias_limit (rad/s)]`` (``CF_*`` indices).
         work: float64 (3,3) scratch.
 
-    Steps (all vectors in body FRD):
+    Steps (all vectors in body FRD). This is the Mahony update
+    ``R_hat <- R_hat exp(hat((gyro - b_hat + k_a e_a + k_h e_h) dt))`` split into a gyro
+    prediction and a correction evaluated at the predicted attitude (equal to first order in dt;
+    the split makes the correction vanish exactly when the prediction agrees with the sensors):
 
-    1. Accelerometer (roll/pitch). Measured down ``d_m = -accel/|accel|`` (at rest
+    1. Predict: ``R_hat <- R_hat exp(hat((gyro - b_hat) dt))``.
+    2. Accelerometer (roll/pitch). Measured down ``d_m = -accel/|accel|`` (at rest
        ``accel = -g R^T e3``, so ``d_m = R^T e3``); estimated down ``d_hat = R_hat^T e3``.
-       Error ``e_a = w * (d_m x d_hat)``: with ``R_hat_dot = R_hat hat(w_true + k_a e_a)`` the
-       Lyapunov function ``1 - d_m . d_hat`` has derivative ``-k_a w |d_m x d_hat|^2``.
+       Error ``e_a = w (d_m x d_hat)``: with ``R_hat_dot = R_hat hat(w_true + k_a e_a)`` the
+       Lyapunov function ``1 - d_m . d_hat`` has derivative ``-k_a w |d_m x d_hat|^2 <= 0``
+       (the opposite sign makes the tilt error grow to 180 deg).
        The weight ``w = max(0, 1 - | |accel| - g | / accel_gate)`` fades the correction out when
        the magnitude differs from g: during thrusted maneuvers the accelerometer sees thrust
-       (and drag), not gravity.
-    2. Heading (yaw), if ``use_heading``: ``u = R_hat H^T e1`` (the measured north mapped to the
+       (and drag), not gravity. It cannot see a coordinated horizontal acceleration whose
+       ``|accel|`` stays near g; the gate only limits the damage.
+    3. Heading (yaw), if ``use_heading``: ``u = R_hat H^T e1`` (the measured north mapped to the
        inertial frame through the estimate) gives the heading error
        ``delta = atan2(-u_y, u_x)`` (= ``psi_meas - psi_hat`` when the tilts agree; defined at
        any vehicle attitude, no Euler singularity). Error ``e_h = delta d_hat``: a rotation about
        the inertial vertical, which leaves the tilt estimate untouched.
-    3. ``R_hat <- R_hat exp(hat((gyro - b_hat + k_a e_a + k_h e_h) dt))``, re-orthonormalized.
-    4. ``b_hat <- clip(b_hat - k_i (e_a + e_h) dt, -bias_limit, bias_limit)`` (Mahony's integral
+    4. Correct: ``R_hat <- R_hat exp(hat((k_a e_a + k_h e_h) dt))``, then one Newton step back
+       onto SO(3).
+    5. ``b_hat <- clip(b_hat - k_i (e_a + e_h) dt, -bias_limit, bias_limit)`` (Mahony's integral
        term; per axis the error obeys ``s^2 + k s + k_i``, critically damped at ``k_i = k^2/4``).
     """
     dt = prm[CF_DT]
@@ -296,6 +324,10 @@ def cf_update_into(R_hat, b_hat, gyro, accel, heading, use_heading, prm, work):
     gate = prm[CF_ACCEL_GATE]
     g = prm[CF_GRAVITY]
     blim = prm[CF_BIAS_LIMIT]
+
+    if propagate:
+        _rotate_right_inplace(R_hat, (gyro[0] - b_hat[0]) * dt, (gyro[1] - b_hat[1]) * dt,
+                              (gyro[2] - b_hat[2]) * dt, work)
 
     dh0 = R_hat[2, 0]
     dh1 = R_hat[2, 1]
@@ -342,19 +374,8 @@ def cf_update_into(R_hat, b_hat, gyro, accel, heading, use_heading, prm, work):
             c0 += kh * h0
             c1 += kh * h1
             c2 += kh * h2
-    exp_into(
-        (gyro[0] - b_hat[0] + c0) * dt,
-        (gyro[1] - b_hat[1] + c1) * dt,
-        (gyro[2] - b_hat[2] + c2) * dt,
-        work,
-    )
-    # R_hat <- R_hat @ work, row by row
-    for i in range(3):
-        r0 = R_hat[i, 0]
-        r1 = R_hat[i, 1]
-        r2 = R_hat[i, 2]
-        for j in range(3):
-            R_hat[i, j] = r0 * work[0, j] + r1 * work[1, j] + r2 * work[2, j]
+    if c0 != 0.0 or c1 != 0.0 or c2 != 0.0:
+        _rotate_right_inplace(R_hat, c0 * dt, c1 * dt, c2 * dt, work)
     _orthonormalize_inplace(R_hat)
     if ki != 0.0:
         b_hat[0] -= ki * e0 * dt
@@ -369,14 +390,19 @@ def cf_update_into(R_hat, b_hat, gyro, accel, heading, use_heading, prm, work):
 
 
 @nb.njit(**_PJIT)
-def cf_update_batch(R_hat, b_hat, gyro, accel, heading, use_heading, prm, work, weight_out):
+def cf_update_batch(R_hat, b_hat, gyro, accel, heading, use_heading, fresh, prm, work,
+                    weight_out):
     """Batched ``cf_update_into``: R_hat (N,3,3), b_hat (N,3), gyro (N,3), accel (N,3),
-    heading (N,3,3) (contents ignored when ``use_heading`` is False), prm (CF_NPARAM,),
-    work (N,3,3) scratch, weight_out (N,) written with the accelerometer weights."""
+    heading (N,3,3) (contents ignored when ``use_heading`` is False), fresh (N,) bool in/out
+    (True right after a reset: that vehicle skips the gyro step, then the flag clears),
+    prm (CF_NPARAM,), work (N,3,3) scratch, weight_out (N,) written with the accelerometer
+    weights."""
     for i in nb.prange(R_hat.shape[0]):
         weight_out[i] = cf_update_into(
-            R_hat[i], b_hat[i], gyro[i], accel[i], heading[i], use_heading, prm, work[i]
+            R_hat[i], b_hat[i], gyro[i], accel[i], heading[i], use_heading, not fresh[i], prm,
+            work[i],
         )
+        fresh[i] = False
 
 
 # ================================================================================================
@@ -738,7 +764,13 @@ class ComplementaryFilter:
         rotation: float64 (N, 3, 3) estimate ``R_hat`` (body->inertial), updated in place.
         gyro_bias: float64 (N, 3) bias estimate (rad/s), updated in place.
         accel_weight: float64 (N,) accelerometer weights of the last update.
+        fresh: bool (N,), True from a reset until that vehicle's next update.
         params: float64 (CF_NPARAM,) packed gains (kernel input).
+
+    Timing: call ``update`` once per period with that period's samples; the returned estimate
+    refers to the samples' time. ``reset(rotation=R0)`` sets the estimate at the time of the next
+    sample, so the first update after a reset only applies the corrections (no gyro step); from
+    then on each update integrates the gyro over the elapsed ``dt`` and corrects.
     """
 
     def __init__(self, num_vehicles: int, dt: float, accel_gain: float = 1.0,
@@ -759,6 +791,7 @@ class ComplementaryFilter:
         self.rotation[:] = np.eye(3)
         self.gyro_bias = np.zeros((n, 3))
         self.accel_weight = np.zeros(n)
+        self.fresh = np.ones(n, dtype=bool)
         self._work = np.zeros((n, 3, 3))
         self._no_heading = np.zeros((n, 3, 3))  # placeholder heading input, never read
 
@@ -792,6 +825,7 @@ class ComplementaryFilter:
         self.rotation[m] = R[m]
         self.gyro_bias[m] = b[m]
         self.accel_weight[m] = 0.0
+        self.fresh[m] = True
 
     def update(self, gyro, accel, heading_rotation=None) -> np.ndarray:
         """One filter step for every vehicle.
@@ -803,7 +837,8 @@ class ComplementaryFilter:
                 pose sensor's rotation), or None for no heading correction.
 
         Returns:
-            ``self.rotation``, the (N, 3, 3) estimate, updated in place (copy it to keep it).
+            ``self.rotation``, the (N, 3, 3) estimate at the samples' time, updated in place
+            (copy it to keep it).
         """
         n = self.num_vehicles
         g = _f64("gyro", gyro, (n, 3))
@@ -812,6 +847,6 @@ class ComplementaryFilter:
             h, use = self._no_heading, False
         else:
             h, use = _f64("heading_rotation", heading_rotation, (n, 3, 3)), True
-        cf_update_batch(self.rotation, self.gyro_bias, g, a, h, use, self.params, self._work,
-                        self.accel_weight)
+        cf_update_batch(self.rotation, self.gyro_bias, g, a, h, use, self.fresh, self.params,
+                        self._work, self.accel_weight)
         return self.rotation
