@@ -1,0 +1,488 @@
+"""Gains and declared parameter ranges of the geometric controllers (frozen dataclasses).
+
+Units (SI; angles in rad):
+
+========================  =========================  =========================================
+field                     unit                       role
+========================  =========================  =========================================
+``K_p``                   1/s                        position gain of ``v_r = p_ref_dot - K_p p_err``
+``K_v``                   1/s                        velocity-error gain of the backstepping loop
+``K_r``                   N m / rad                  attitude gain (log-map error ``r_err``)
+``K_w``                   N m s / rad                angular-rate gain
+``c``                     1/s                        composite error ``e = w_err + c r_err``
+``gamma_m``               kg s^2 / m^2               mass adaptation gain
+``gamma_J``               kg m^2 s^2 / rad^2         inertia adaptation gain
+``rate_filter_tau``       s                          low-pass time constant of numerical ``w_d``
+``acc_filter_tau``        s                          low-pass time constant of numerical ``w_d_dot``
+``max_w_d_dot``           rad/s^2                    norm cap of numerical ``w_d_dot``
+========================  =========================  =========================================
+
+The four controllers use the same gains ("matched", ``equations.md`` section 7):
+
+* Lee [16]: its PD position gains are ``k_x = m_nom (K_v K_p + I)``, ``k_v = m_nom (K_v + K_p)``,
+  which makes its thrust vector identical to the backstepping one at the nominal mass (the
+  backstepping law expands to exactly that PD form); ``k_R = K_r``, ``k_W = K_w``.
+* Lee adaptive [17]: ``k_R = 2 K_r``, ``k_W = K_w``. Its error ``e_R`` is ``-r_err/2`` at small
+  angles (``|e_R| = sin(theta/2)``), so the factor 2 is what makes the attitude gains coincide
+  at small angles (the sheet's ``k_R = K_r`` holds for [16], whose ``e_R = -r_err + O(r^3)``).
+* Log-map [22]: the adaptive controller's law with ``gamma_m = gamma_J = 0`` and the nominal
+  mass and inertia.
+
+The bound on ``c`` (``equations.md`` section 6, corrected form) is checked over the declared
+inertia range at construction (``ValueError`` naming ``c``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quad_env.params import QuadrotorParams
+
+from policies import core
+
+__all__ = ["ParameterRanges", "GeometricGains", "c_bound"]
+
+#: The paper's inertia after the jump (equations.md section 10), kg m^2.
+PAPER_INERTIA_JUMP = np.diag([0.0030, 0.0037, 0.0051])
+PAPER_MASS_JUMP = 0.093
+
+
+def _frozen(a) -> np.ndarray:
+    a = np.array(a, dtype=np.float64, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+def _gain_matrix(name: str, value) -> np.ndarray:
+    """Scalar -> s I, (3,) -> diag, (3, 3) symmetric positive definite; else ValueError."""
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 0:
+        a = float(a) * np.eye(3)
+    elif a.shape == (3,):
+        a = np.diag(a)
+    if a.shape != (3, 3):
+        raise ValueError(f"{name} must be a scalar, 3 values or a 3x3 matrix, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a!r}")
+    scale = np.abs(a).max()
+    if scale == 0 or not np.allclose(a, a.T, rtol=0, atol=1e-12 * scale):
+        raise ValueError(f"{name} must be symmetric positive definite, got {a!r}")
+    a = 0.5 * (a + a.T)
+    if np.linalg.eigvalsh(a)[0] <= 0:
+        raise ValueError(f"{name} must be positive definite, eigenvalues {np.linalg.eigvalsh(a)}")
+    return _frozen(a)
+
+
+def _nonneg(name: str, v) -> float:
+    v = float(v)
+    if not math.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+    return v
+
+
+@dataclass(frozen=True, eq=False)
+class ParameterRanges:
+    """Declared ranges of the uncertain parameters; the projection balls are built from them.
+
+    Attributes:
+        mass_min, mass_max: the true mass is declared in ``[mass_min, mass_max]`` (kg).
+        mass_eps: projection shell width ``eps`` for the mass (kg): the estimate stays in
+            ``|m_hat - m_c| <= r + eps`` and positive when ``mass_min > eps``.
+        inertia_min, inertia_max: (3,) ranges of the diagonal entries ``J_ii`` (kg m^2).
+        inertia_offdiag: bound on ``|J_ij|``, ``i != j`` (kg m^2).
+        inertia_eps: (3,) shell width of the ball of each column of ``J_hat`` (kg m^2).
+
+    Column ``i`` of ``J`` lies in the box ``J_ii in [min_i, max_i]``, ``|J_ji| <= offdiag``; its
+    ball is centred at the box midpoint ``mid_i e_i`` with the box's half-diagonal as radius, so
+    the box is inside ``{h <= 0}`` (the true value satisfies ``h <= 0``, as the projection
+    theory needs).
+    """
+
+    mass_min: float
+    mass_max: float
+    mass_eps: float
+    inertia_min: np.ndarray
+    inertia_max: np.ndarray
+    inertia_offdiag: float
+    inertia_eps: np.ndarray
+
+    def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        for k in ("mass_min", "mass_max", "mass_eps", "inertia_offdiag"):
+            set_(k, _nonneg(k, getattr(self, k)))
+        if not 0 < self.mass_min < self.mass_max:
+            raise ValueError(f"mass range must satisfy 0 < mass_min < mass_max, got "
+                             f"[{self.mass_min}, {self.mass_max}]")
+        if not self.mass_eps > 0:
+            raise ValueError(f"mass_eps must be > 0, got {self.mass_eps}")
+        for k in ("inertia_min", "inertia_max", "inertia_eps"):
+            a = np.asarray(getattr(self, k), dtype=np.float64)
+            if a.ndim == 0:
+                a = np.full(3, float(a))
+            if a.shape == (3, 3):
+                a = np.diag(a).copy()
+            if a.shape != (3,) or not np.all(np.isfinite(a)) or np.any(a <= 0):
+                raise ValueError(f"{k} must be 3 finite values > 0, got {getattr(self, k)!r}")
+            set_(k, _frozen(a))
+        if np.any(self.inertia_min >= self.inertia_max):
+            raise ValueError(f"inertia range must satisfy inertia_min < inertia_max, got "
+                             f"{self.inertia_min} and {self.inertia_max}")
+        lam_m, _ = self.inertia_eigen_bounds()
+        if lam_m <= 0:
+            raise ValueError(
+                f"inertia_offdiag ({self.inertia_offdiag}) is too large: the declared inertia "
+                "range contains matrices that are not positive definite"
+            )
+
+    # ---- presets ----------------------------------------------------------------------------
+    @classmethod
+    def mambo(cls, **overrides) -> "ParameterRanges":
+        """The Mambo with the paper's uncertainty: mass 0.063 -> 0.093 kg, inertia nominal ->
+        ``diag(0.0030, 0.0037, 0.0051)`` (51x), each with margin."""
+        J0 = np.diag(QuadrotorParams.mambo().inertia)
+        values = dict(
+            mass_min=0.050,
+            mass_max=0.110,
+            mass_eps=0.020,
+            inertia_min=0.9 * J0,
+            inertia_max=1.1 * np.diag(PAPER_INERTIA_JUMP),
+            inertia_offdiag=1.0e-5,
+            inertia_eps=0.8 * J0,
+        )
+        values.update(overrides)
+        return cls(**values)
+
+    @classmethod
+    def around(cls, params: QuadrotorParams, mass_factor=(0.8, 1.6), inertia_factor=(0.9, 60.0),
+               **overrides) -> "ParameterRanges":
+        """Ranges relative to an airframe's nominal values (diagonal part of its inertia)."""
+        m = params.mass
+        J0 = np.diag(params.inertia)
+        lo, hi = mass_factor
+        jlo, jhi = inertia_factor
+        values = dict(
+            mass_min=lo * m,
+            mass_max=hi * m,
+            mass_eps=0.5 * lo * m,
+            inertia_min=jlo * J0,
+            inertia_max=jhi * J0,
+            inertia_offdiag=0.1 * jlo * J0.min(),
+            inertia_eps=0.8 * jlo * J0,
+        )
+        values.update(overrides)
+        return cls(**values)
+
+    # ---- derived ------------------------------------------------------------------------------
+    def contains_mass(self, m: float) -> bool:
+        return self.mass_min <= m <= self.mass_max
+
+    def contains_inertia(self, J) -> bool:
+        J = np.asarray(J, dtype=np.float64)
+        d = np.diag(J)
+        off = J - np.diag(d)
+        return bool(np.all(d >= self.inertia_min) and np.all(d <= self.inertia_max)
+                    and np.all(np.abs(off) <= self.inertia_offdiag))
+
+    def inertia_eigen_bounds(self) -> tuple[float, float]:
+        """(lambda_m, lambda_M): lower / upper bounds of the eigenvalues of every inertia in the
+        declared range (Gershgorin discs of the box)."""
+        off = 2.0 * self.inertia_offdiag
+        return float(np.min(self.inertia_min) - off), float(np.max(self.inertia_max) + off)
+
+    def mass_ball(self, projection: str = "centered") -> tuple[float, float, float]:
+        """(centre, radius, eps) of the mass projection."""
+        if projection == "zero":  # the paper's |m| <= m_0 + eps
+            return 0.0, self.mass_max, self.mass_eps
+        return 0.5 * (self.mass_min + self.mass_max), 0.5 * (self.mass_max - self.mass_min), self.mass_eps
+
+    def inertia_balls(self, projection: str = "centered") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(centres (3, 3) with column i the centre of column i, radii (3,), eps (3,))."""
+        if projection == "zero":
+            centres = np.zeros((3, 3))
+            radii = np.sqrt(self.inertia_max**2 + 2.0 * self.inertia_offdiag**2)
+        else:
+            centres = np.diag(0.5 * (self.inertia_min + self.inertia_max))
+            half = 0.5 * (self.inertia_max - self.inertia_min)
+            radii = np.sqrt(half**2 + 2.0 * self.inertia_offdiag**2)
+        return centres, radii, np.array(self.inertia_eps)
+
+    def theta_intervals(self, projection: str = "centered") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per-component intervals for [17]'s ``theta = [J11, J22, J33, J12, J13, J23]``:
+        (centres (6,), half-widths (6,), eps (6,))."""
+        off = self.inertia_offdiag
+        if projection == "zero":
+            c = np.zeros(6)
+            r = np.concatenate([self.inertia_max, np.full(3, off)])
+        else:
+            c = np.concatenate([0.5 * (self.inertia_min + self.inertia_max), np.zeros(3)])
+            r = np.concatenate([0.5 * (self.inertia_max - self.inertia_min), np.full(3, off)])
+        eps = np.concatenate([self.inertia_eps, np.full(3, max(off, 1e-12))])
+        return c, r, eps
+
+
+def c_bound(K_r, K_w, lam_m: float, lam_M: float) -> float:
+    """The corrected bound of ``equations.md`` section 6::
+
+        c < min{ sqrt(lambda_r lambda_m)/lambda_M,
+                 4 lambda_r lambda_w / (4 lambda_r lambda_M sigma + lambdabar_w^2) },  sigma = pi/2
+    """
+    er = np.linalg.eigvalsh(np.asarray(K_r, dtype=np.float64))
+    ew = np.linalg.eigvalsh(np.asarray(K_w, dtype=np.float64))
+    lr, lw, lwbar = er[0], ew[0], ew[-1]
+    sigma = math.pi / 2.0
+    b1 = math.sqrt(lr * lam_m) / lam_M
+    b2 = 4.0 * lr * lw / (4.0 * lr * lam_M * sigma + lwbar**2)
+    return float(min(b1, b2))
+
+
+_MATS = ("K_p", "K_v", "K_r", "K_w")
+
+
+@dataclass(frozen=True, eq=False)
+class GeometricGains:
+    """Gains shared by the four controllers (see the module docstring for units and matching).
+
+    Build with ``GeometricGains.mambo()``, ``GeometricGains.crazyflie()`` or
+    ``GeometricGains.for_params(params)``; change fields with ``gains.replace(...)``. Every
+    constructor validates (``ValueError`` naming the field), including the corrected bound on
+    ``c`` over ``ranges``' inertia range.
+
+    Attributes:
+        nominal_mass, nominal_inertia, gravity: the model the controllers start from (the
+            estimates' initial values, and the fixed model of [16] and [22]).
+        ranges: declared parameter ranges (projection balls).
+        projection: ``"centered"`` (balls centred on the ranges' midpoints; default) or
+            ``"zero"`` (the paper's zero-centred bound ``|theta| <= theta_0 + eps`` with
+            ``theta_0`` the range's largest magnitude).
+        rate_source: ``"numeric"`` (default; the paper's filtered numerical differentiation of
+            ``R_d``) or ``"analytic"`` (exact derivatives of ``R_d`` along the nominal closed
+            loop, from the reference's jerk and snap and the tracking errors).
+        attitude_thrust_scale: collective thrust in attitude-only segments, as a multiple of
+            ``m_hat g``.
+        singular_threshold: below this ``|y_c x z_B_des|`` the sign of ``x_B_des`` is chosen on
+            the side of the current body x axis.
+    """
+
+    nominal_mass: float
+    nominal_inertia: np.ndarray
+    ranges: ParameterRanges
+    K_p: np.ndarray = 2.0
+    K_v: np.ndarray = 3.0
+    K_r: np.ndarray | None = None
+    K_w: np.ndarray | None = None
+    c: float = 0.2
+    gamma_m: float = 0.1
+    gamma_J: float = 1e-4
+    gravity: float = 9.8
+    projection: str = "centered"
+    rate_source: str = "numeric"
+    rate_filter_tau: float = 0.02
+    acc_filter_tau: float = 0.05
+    max_w_d_dot: float = 30.0
+    attitude_thrust_scale: float = 1.0
+    singular_threshold: float = 0.1
+    name: str = "custom"
+
+    def __post_init__(self) -> None:
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        m = float(self.nominal_mass)
+        if not (math.isfinite(m) and m > 0):
+            raise ValueError(f"nominal_mass must be > 0, got {self.nominal_mass!r}")
+        set_("nominal_mass", m)
+        J = _gain_matrix("nominal_inertia", self.nominal_inertia)
+        set_("nominal_inertia", J)
+        if self.K_r is None:
+            set_("K_r", 900.0 * J)
+        if self.K_w is None:
+            set_("K_w", 150.0 * J)
+        for k in _MATS:
+            set_(k, _gain_matrix(k, getattr(self, k)))
+        for k in ("c", "gamma_m", "gamma_J", "rate_filter_tau", "acc_filter_tau",
+                  "attitude_thrust_scale", "singular_threshold"):
+            set_(k, _nonneg(k, getattr(self, k)))
+        cap = float(self.max_w_d_dot)
+        if not cap > 0:
+            raise ValueError(f"max_w_d_dot must be > 0 (inf disables the cap), got {cap!r}")
+        set_("max_w_d_dot", cap)
+        g = float(self.gravity)
+        if not (math.isfinite(g) and g > 0):
+            raise ValueError(f"gravity must be > 0, got {self.gravity!r}")
+        set_("gravity", g)
+        if self.projection not in ("centered", "zero"):
+            raise ValueError(f"projection must be 'centered' or 'zero', got {self.projection!r}")
+        if self.rate_source not in ("numeric", "analytic"):
+            raise ValueError(f"rate_source must be 'numeric' or 'analytic', got {self.rate_source!r}")
+        if not isinstance(self.ranges, ParameterRanges):
+            raise ValueError(f"ranges must be a ParameterRanges, got {type(self.ranges).__name__}")
+        if not self.ranges.contains_mass(m):
+            raise ValueError(f"nominal_mass {m} is outside the declared mass range "
+                             f"[{self.ranges.mass_min}, {self.ranges.mass_max}]")
+        if not self.ranges.contains_inertia(J):
+            raise ValueError("nominal_inertia is outside the declared inertia range")
+        if not self.c > 0:
+            raise ValueError(f"c must be > 0, got {self.c}")
+        bound = self.c_bound()
+        if not self.c < bound:
+            raise ValueError(
+                f"c = {self.c} violates the corrected bound c < {bound:.4g} (equations.md "
+                "section 6, over the declared inertia range): lower c or raise K_r / K_w"
+            )
+
+    # ---- presets ---------------------------------------------------------------------------
+    @classmethod
+    def for_params(cls, params: QuadrotorParams, ranges: ParameterRanges | None = None,
+                   kr: float = 900.0, kw: float = 150.0, **overrides) -> "GeometricGains":
+        """Default gains for an airframe: ``K_r = kr J_nom``, ``K_w = kw J_nom`` (the attitude
+        loop's closed-loop poles then do not depend on the airframe's size)."""
+        J = np.asarray(params.inertia, dtype=np.float64)
+        values = dict(
+            nominal_mass=params.mass,
+            nominal_inertia=J,
+            ranges=ParameterRanges.around(params) if ranges is None else ranges,
+            K_r=kr * J,
+            K_w=kw * J,
+            gravity=params.gravity,
+            name=params.name,
+        )
+        values.update(overrides)
+        return cls(**values)
+
+    @classmethod
+    def mambo(cls, **overrides) -> "GeometricGains":
+        """Tuned for the Parrot Mambo over the paper's scenarios (see policies/README.md)."""
+        p = QuadrotorParams.mambo()
+        values = dict(ranges=ParameterRanges.mambo())
+        values.update(MAMBO_DEFAULTS)
+        values.update(overrides)
+        return cls.for_params(p, **values)
+
+    @classmethod
+    def crazyflie(cls, **overrides) -> "GeometricGains":
+        """Defaults for the Crazyflie 2.x (same closed-loop poles as the Mambo's)."""
+        p = QuadrotorParams.crazyflie()
+        values = dict(CRAZYFLIE_DEFAULTS)
+        values.update(overrides)
+        return cls.for_params(p, **values)
+
+    @classmethod
+    def for_airframe(cls, params: QuadrotorParams, **overrides) -> "GeometricGains":
+        """``mambo()`` / ``crazyflie()`` by airframe name with the given nominal values, else
+        ``for_params``."""
+        name = getattr(params, "name", "")
+        if name == "mambo":
+            base = dict(MAMBO_DEFAULTS, ranges=ParameterRanges.mambo())
+        elif name == "crazyflie":
+            base = dict(CRAZYFLIE_DEFAULTS)
+        else:
+            base = {}
+        base.update(overrides)
+        return cls.for_params(params, **base)
+
+    @classmethod
+    def for_scenario(cls, scenario, params: QuadrotorParams | None = None,
+                     **overrides) -> "GeometricGains":
+        """The tuned gains for a scenario (name or ``Scenario``): the per-scenario preset of
+        ``SCENARIO_PRESETS`` when the airframe is the Mambo and one exists (only
+        ``"figure8-uncertain"``: no single gain set flies it and the helix, see
+        policies/README.md), else ``for_airframe(params)``."""
+        name = scenario if isinstance(scenario, str) else getattr(scenario, "name", "")
+        if params is None:
+            params = QuadrotorParams.mambo() if isinstance(scenario, str) else scenario.params
+        preset = SCENARIO_PRESETS.get(name) if getattr(params, "name", "") == "mambo" else None
+        values = dict(preset or {})
+        values.update(overrides)
+        return cls.for_airframe(params, **values)
+
+    def replace(self, **changes) -> "GeometricGains":
+        """A validated copy with some fields changed (a changed ``nominal_inertia`` does not
+        rescale ``K_r`` / ``K_w``)."""
+        return dataclasses.replace(self, **changes)
+
+    # ---- derived ---------------------------------------------------------------------------
+    def c_bound(self, inertia=None) -> float:
+        """The corrected bound on ``c`` over the declared inertia range (or at one ``inertia``)."""
+        if inertia is None:
+            lam_m, lam_M = self.ranges.inertia_eigen_bounds()
+        else:
+            e = np.linalg.eigvalsh(np.asarray(inertia, dtype=np.float64))
+            lam_m, lam_M = float(e[0]), float(e[-1])
+        return c_bound(self.K_r, self.K_w, lam_m, lam_M)
+
+    @property
+    def lee_position_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """[16]'s ``(k_x, k_v)`` (N/m, N s/m) matched to the backstepping loop."""
+        I = np.eye(3)
+        return (self.nominal_mass * (self.K_v @ self.K_p + I), self.nominal_mass * (self.K_v + self.K_p))
+
+    def pack(self, law: int) -> np.ndarray:
+        """The packed ``(G_DIM,)`` gains vector of the compiled core for ``law`` (``core.LAW_*``)."""
+        if law not in core.LAW_NAMES:
+            raise ValueError(f"unknown law {law!r}; expected one of {sorted(core.LAW_NAMES)}")
+        g = np.zeros(core.G_DIM)
+        I = np.eye(3)
+        g[core.G_LAW] = law
+        g[core.G_KP : core.G_KP + 9] = self.K_p.ravel()
+        g[core.G_KV : core.G_KV + 9] = self.K_v.ravel()
+        g[core.G_PX : core.G_PX + 9] = (self.K_v @ self.K_p + I).ravel()
+        g[core.G_PV : core.G_PV + 9] = (self.K_v + self.K_p).ravel()
+        kr = 2.0 * self.K_r if law == core.LAW_LEE_ADAPTIVE else self.K_r
+        g[core.G_KR : core.G_KR + 9] = kr.ravel()
+        g[core.G_KW : core.G_KW + 9] = self.K_w.ravel()
+        g[core.G_C] = self.c
+        adaptive_mass = law in (core.LAW_ADAPTIVE, core.LAW_LEE_ADAPTIVE)
+        g[core.G_GM] = self.gamma_m if adaptive_mass else 0.0
+        g[core.G_GJ] = self.gamma_J if adaptive_mass else 0.0
+        g[core.G_MNOM] = self.nominal_mass
+        g[core.G_JNOM : core.G_JNOM + 9] = self.nominal_inertia.ravel()
+        mc, mr, me = self.ranges.mass_ball(self.projection)
+        g[core.G_MC], g[core.G_MR], g[core.G_MEPS] = mc, mr, me
+        jc, jr, je = self.ranges.inertia_balls(self.projection)
+        g[core.G_JC : core.G_JC + 9] = jc.ravel()
+        g[core.G_JR : core.G_JR + 3] = jr
+        g[core.G_JEPS : core.G_JEPS + 3] = je
+        tc, tr, te = self.ranges.theta_intervals(self.projection)
+        g[core.G_TC : core.G_TC + 6] = tc
+        g[core.G_TR : core.G_TR + 6] = tr
+        g[core.G_TEPS : core.G_TEPS + 6] = te
+        g[core.G_GRAV] = self.gravity
+        g[core.G_TAU_W] = self.rate_filter_tau
+        g[core.G_TAU_WD] = self.acc_filter_tau
+        g[core.G_WDD_CAP] = self.max_w_d_dot
+        g[core.G_ANALYTIC] = 1.0 if self.rate_source == "analytic" else 0.0
+        g[core.G_ATT_THRUST] = self.attitude_thrust_scale
+        g[core.G_SING] = self.singular_threshold
+        return g
+
+    def describe(self) -> str:
+        """One line per gain, for logs."""
+        J = self.nominal_inertia
+        kr = np.diag(self.K_r) / np.diag(J)
+        kw = np.diag(self.K_w) / np.diag(J)
+        return (
+            f"{self.name}: K_p={np.diag(self.K_p)} 1/s, K_v={np.diag(self.K_v)} 1/s, "
+            f"K_r={kr} J_nom, K_w={kw} J_nom, c={self.c} 1/s (bound {self.c_bound():.3g}), "
+            f"gamma_m={self.gamma_m}, gamma_J={self.gamma_J}, projection={self.projection}, "
+            f"rates={self.rate_source}"
+        )
+
+
+#: Tuned Mambo defaults (evidence in policies/README.md); K_r, K_w are multiples of J_nom.
+MAMBO_DEFAULTS: dict = dict(K_p=1.3, K_v=1.6, kr=1500.0, kw=200.0, c=0.2, gamma_m=0.03,
+                            gamma_J=1e-2, max_w_d_dot=5.0)
+#: Per-scenario Mambo gains where the defaults fail (evidence in policies/README.md): the
+#: figure-8 starts with a 5.6 m/s reference velocity step at the instant of the 51-fold inertia
+#: jump, with a 20 ms motor lag; only softer position gains survive it on the saturating rotors.
+SCENARIO_PRESETS: dict = {
+    "figure8-uncertain": dict(K_p=0.8, K_v=0.8, kr=1000.0, kw=200.0, gamma_m=0.01,
+                              gamma_J=1e-3),
+}
+#: Crazyflie defaults: the Mambo's position poles; K_w = 150 J_nom and the paper's inertia gain
+#: (1e-4 scaled by the inertia ratio): its 30 ms motor lag destabilizes the large inertia gain
+#: the Mambo needs for the 51-fold jump (evidence in policies/README.md).
+CRAZYFLIE_DEFAULTS: dict = dict(K_p=1.3, K_v=1.6, kr=1500.0, kw=150.0, c=0.2,
+                                gamma_m=0.03 * 0.027 / 0.063, gamma_J=1e-4 * 1.4e-5 / 5.82857e-5,
+                                max_w_d_dot=5.0)

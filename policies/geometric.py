@@ -1,0 +1,495 @@
+"""The four geometric controllers as stable-baselines3 ``PolicyPredictor`` s.
+
+``AdaptiveGeometricPolicy`` (the paper), ``LeeGeometricPolicy`` ([16]), ``LeeAdaptivePolicy``
+([17] with the paper's adaptive-mass backstepping position loop) and ``LogMapGeometricPolicy``
+([22]) share one implementation: observations (N, obs_dim) -> normalized actions (N, 4), with
+the controller state (adaptive estimates, filter memories, diagnostics) carried in SB3's
+``state`` as a float64 array (N, ``core.ST_DIM``). Rows where ``episode_start`` is True are reset
+to the nominal estimates, so ``stable_baselines3.common.evaluation.evaluate_policy`` works
+unchanged on single and vector environments.
+
+Action types (the environment's ``action_type``; scaling by the NOMINAL airframe, as the env):
+
+* ``thrust_torque``: ``a0 = 2 f / max_thrust - 1``, ``a_k = tau_k / max_torque_k``, clipped.
+  With ``yaw_limit`` (default) the yaw torque is first clipped to what the rotors can add at the
+  commanded thrust (``policies.allocation``), so that a yaw demand never costs thrust.
+* ``motor_speeds``: the policy applies a mixer with the priority roll/pitch > thrust > yaw to the
+  nominal airframe and outputs normalized rotor speeds.
+* ``ctbr``: collective thrust as above and body-rate commands from the attitude loop,
+  ``w_cmd = w_db + k_att r_err`` (``k_att = diag(K_r)/diag(K_w)`` per axis, 1/s; the rate that
+  makes ``r_err`` decay as ``exp(-k_att t)`` through ``r_err_dot = J_l^-1 (w_db - w)``), scaled by
+  the env's ``ctbr_max_rates``. The env's inner rate loop then replaces the paper's torque law;
+  the adaptive inertia law still runs but no longer acts.
+
+The whole path obs -> action is one compiled call (``_predict_batch``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import numba as nb
+import numpy as np
+
+from quad_env.params import QuadrotorParams
+
+from policies import core
+from policies.allocation import AllocationModel, limit_yaw_one, mix_priority_one
+from policies.gains import GeometricGains
+
+__all__ = [
+    "GeometricPolicy",
+    "AdaptiveGeometricPolicy",
+    "LeeGeometricPolicy",
+    "LeeAdaptivePolicy",
+    "LogMapGeometricPolicy",
+    "DEFAULT_OBS_LAYOUT",
+    "ACTION_TYPES",
+]
+
+_JIT = dict(cache=True, nogil=True, error_model="numpy")
+
+ACTION_TYPES = ("thrust_torque", "motor_speeds", "ctbr")
+
+#: docs/DESIGN.md's observation layout (50 floats)
+DEFAULT_OBS_LAYOUT: dict[str, slice] = {}
+_off = 0
+for _name, _size in (("position_error", 3), ("velocity_error", 3), ("rotation", 9),
+                     ("body_rates", 3), ("ref_acceleration", 3), ("ref_jerk", 3),
+                     ("ref_snap", 3), ("ref_yaw", 3), ("att_ref_rotation", 9),
+                     ("att_ref_rates", 3), ("att_ref_acc", 3), ("attitude_mode", 1),
+                     ("previous_action", 4)):
+    DEFAULT_OBS_LAYOUT[_name] = slice(_off, _off + _size)
+    _off += _size
+del _off, _name, _size
+
+# output-stage parameters (float64 vector)
+_O_MODE = 0  # 0 thrust_torque, 1 motor_speeds, 2 ctbr
+_O_MAXF = 1
+_O_MAXTAU = 2  # 3
+_O_RATE = 5  # 3 (ctbr max rates)
+_O_KATT = 8  # 3
+_O_YAWLIM = 11
+_O_FMIN = 12
+_O_FMAX = 13
+_O_KF = 14
+_O_NMIN = 15
+_O_NMAX = 16
+_O_AINV = 17  # 16
+_O_DIM = 33
+
+
+@nb.njit(**_JIT)
+def _clip1(x):
+    if x > 1.0:
+        return 1.0
+    if x < -1.0:
+        return -1.0
+    return x
+
+
+@nb.njit(**_JIT)
+def _predict_one(obs, idx, st, nst, g, dt, o, inp, wr, nr, V, M, act):
+    for k in range(core.IN_DIM):
+        inp[k] = obs[idx[k]]
+    core.control_one(inp, st, g, dt, wr, nst, V, M)
+    mode = int(o[_O_MODE])
+    ainv = o[_O_AINV:_O_AINV + 16]
+    if mode == 1:
+        mix_priority_one(wr, ainv, o[_O_FMIN], o[_O_FMAX], o[_O_KF], nr)
+        span = o[_O_NMAX] - o[_O_NMIN]
+        for i in range(4):
+            act[i] = _clip1(2.0 * (nr[i] - o[_O_NMIN]) / span - 1.0)
+        return
+    if mode == 0 and o[_O_YAWLIM] > 0.5:
+        limit_yaw_one(wr, ainv, o[_O_FMIN], o[_O_FMAX])
+    act[0] = _clip1(2.0 * wr[0] / o[_O_MAXF] - 1.0)
+    if mode == 0:
+        for k in range(3):
+            act[1 + k] = _clip1(wr[1 + k] / o[_O_MAXTAU + k])
+    else:
+        for k in range(3):
+            wdb = nst[core.ST_WERR + k] + inp[core.IN_W + k]
+            act[1 + k] = _clip1((wdb + o[_O_KATT + k] * nst[core.ST_RERR + k]) / o[_O_RATE + k])
+
+
+@nb.njit(**_JIT)
+def _first_bad_row(obs, st):
+    for i in range(obs.shape[0]):
+        for k in range(obs.shape[1]):
+            if not math.isfinite(obs[i, k]):
+                return i
+        for k in range(st.shape[1]):
+            if not math.isfinite(st[i, k]):
+                return i
+    return -1
+
+
+@nb.njit(**_JIT)
+def _predict_serial(obs, idx, st, nst, g, dt, o, act, inp, wr, nr, V, M):
+    bad = _first_bad_row(obs, st)
+    if bad >= 0:
+        return bad
+    for i in range(obs.shape[0]):
+        _predict_one(obs[i], idx, st[i], nst[i], g, dt, o, inp, wr, nr, V, M, act[i])
+    return -1
+
+
+@nb.njit(parallel=True, **_JIT)
+def _predict_parallel(obs, idx, st, nst, g, dt, o, act):
+    bad = _first_bad_row(obs, st)
+    if bad >= 0:
+        return bad
+    n = obs.shape[0]
+    nblocks = min(n, 64)
+    for b in nb.prange(nblocks):
+        inp = np.empty(core.IN_DIM)
+        wr = np.empty(4)
+        nr = np.empty(4)
+        V = np.empty((32, 3))
+        M = np.empty((8, 3, 3))
+        lo = b * n // nblocks
+        hi = (b + 1) * n // nblocks
+        for i in range(lo, hi):
+            _predict_one(obs[i], idx, st[i], nst[i], g, dt, o, inp, wr, nr, V, M, act[i])
+    return -1
+
+
+def _layout_indices(layout) -> tuple[np.ndarray, int]:
+    """Column indices (IN_DIM,) of the controller inputs in an observation with ``layout``
+    (name -> slice / (start, stop) / index array), and the observation width it implies."""
+    idx = np.empty(core.IN_DIM, dtype=np.int64)
+    width = 0
+    for name, sl in layout.items():
+        cols = _cols(sl)
+        if cols.size:
+            width = max(width, int(cols.max()) + 1)
+    for name, (off, size) in core.IN_FIELDS.items():
+        if name not in layout:
+            raise ValueError(f"observation layout lacks {name!r} (has {sorted(layout)})")
+        cols = _cols(layout[name])
+        if cols.size != size:
+            raise ValueError(f"observation field {name!r} has {cols.size} entries, expected {size}")
+        idx[off:off + size] = cols
+    return idx, width
+
+
+def _cols(sl) -> np.ndarray:
+    if isinstance(sl, slice):
+        return np.arange(sl.start or 0, sl.stop, sl.step or 1)
+    if isinstance(sl, tuple) and len(sl) == 2:
+        return np.arange(int(sl[0]), int(sl[1]))
+    return np.asarray(sl, dtype=np.int64).ravel()
+
+
+def _env_attr(env, name: str, default: Any = None):
+    """An attribute of an env, its ``unwrapped`` env, a wrapped vector env, an SB3 VecEnv
+    (``get_attr``) or its ``config``; ``default`` if none has it."""
+    seen = set()
+    stack = [env]
+    while stack:
+        e = stack.pop(0)
+        if e is None or id(e) in seen:
+            continue
+        seen.add(id(e))
+        try:
+            d = vars(e)
+        except TypeError:
+            d = {}
+        try:
+            if name in d or hasattr(type(e), name):
+                return getattr(e, name)
+        except Exception:  # noqa: BLE001 (a property that cannot be read here)
+            pass
+        cfg = d.get("config")
+        if cfg is not None and hasattr(cfg, name):
+            return getattr(cfg, name)
+        for attr in ("unwrapped", "venv", "env"):
+            try:
+                sub = getattr(e, attr, None)
+            except Exception:  # noqa: BLE001
+                sub = None
+            if sub is not None and sub is not e:
+                stack.append(sub)
+        get_attr = getattr(e, "get_attr", None)
+        if callable(get_attr) and type(e).__module__.startswith(("stable_baselines3", "quad_env.sb3")):
+            try:
+                return get_attr(name, [0])[0]
+            except Exception:  # noqa: BLE001
+                pass
+    return default
+
+
+class GeometricPolicy:
+    """Base class of the four controllers (choose one of the subclasses).
+
+    Args:
+        gains: ``GeometricGains`` (default ``GeometricGains.for_airframe(nominal_params)``: the
+            tuned Mambo / Crazyflie defaults for those airframes).
+        nominal_params: the airframe whose limits scale the actions (the env's
+            ``nominal_params``); default the Mambo.
+        ctrl_dt: control period (s), the step of the adaptive laws and of the numerical
+            differentiation.
+        obs_layout: name -> slice of the observation (default ``DEFAULT_OBS_LAYOUT``).
+        action_type: ``"thrust_torque"``, ``"motor_speeds"`` or ``"ctbr"``.
+        ctbr_max_rates: (3,) rad/s scaling of ``ctbr`` rate commands (required for ``ctbr``).
+        yaw_limit: clip the yaw torque to what the rotors can add at the commanded thrust
+            (``thrust_torque`` only; see ``policies.allocation``).
+    """
+
+    law: ClassVar[int] = -1
+    name: ClassVar[str] = ""
+
+    def __init__(
+        self,
+        gains: GeometricGains | None = None,
+        *,
+        nominal_params: QuadrotorParams | None = None,
+        ctrl_dt: float = 0.005,
+        obs_layout=None,
+        action_type: str = "thrust_torque",
+        ctbr_max_rates=None,
+        yaw_limit: bool = True,
+    ) -> None:
+        if type(self).law not in core.LAW_NAMES:
+            raise TypeError("GeometricPolicy is abstract: use one of its subclasses")
+        p = QuadrotorParams.mambo() if nominal_params is None else nominal_params
+        if not isinstance(p, QuadrotorParams):
+            raise ValueError(f"nominal_params must be a QuadrotorParams, got {p!r}")
+        if gains is None:
+            gains = GeometricGains.for_airframe(p)
+        if not isinstance(gains, GeometricGains):
+            raise ValueError(f"gains must be a GeometricGains, got {type(gains).__name__}")
+        ctrl_dt = float(ctrl_dt)
+        if not (math.isfinite(ctrl_dt) and ctrl_dt > 0):
+            raise ValueError(f"ctrl_dt must be > 0, got {ctrl_dt!r}")
+        if action_type not in ACTION_TYPES:
+            raise ValueError(f"unsupported action_type {action_type!r}; supported: {ACTION_TYPES}")
+        self.gains = gains
+        self.nominal_params = p
+        self.ctrl_dt = ctrl_dt
+        self.action_type = action_type
+        self.obs_layout = dict(DEFAULT_OBS_LAYOUT if obs_layout is None else obs_layout)
+        self._idx, self.obs_dim = _layout_indices(self.obs_layout)
+        self._g = np.ascontiguousarray(gains.pack(self.law))
+        o = np.zeros(_O_DIM)
+        o[_O_MODE] = ACTION_TYPES.index(action_type)
+        o[_O_MAXF] = p.max_thrust
+        o[_O_MAXTAU:_O_MAXTAU + 3] = p.max_torque
+        if action_type == "ctbr":
+            if ctbr_max_rates is None:
+                raise ValueError("action_type 'ctbr' needs ctbr_max_rates (the env's rate scaling)")
+            rates = np.broadcast_to(np.asarray(ctbr_max_rates, dtype=np.float64), (3,))
+            if not np.all(np.isfinite(rates)) or np.any(rates <= 0):
+                raise ValueError(f"ctbr_max_rates must be 3 values > 0, got {ctbr_max_rates!r}")
+            o[_O_RATE:_O_RATE + 3] = rates
+        else:
+            o[_O_RATE:_O_RATE + 3] = 1.0
+        o[_O_KATT:_O_KATT + 3] = np.diag(gains.K_r) / np.diag(gains.K_w)
+        o[_O_YAWLIM] = 1.0 if yaw_limit else 0.0
+        alloc = AllocationModel(p)
+        o[_O_FMIN], o[_O_FMAX], o[_O_KF] = alloc.fmin, alloc.fmax, alloc.k_f
+        o[_O_NMIN], o[_O_NMAX] = alloc.n_min, alloc.n_max
+        o[_O_AINV:_O_AINV + 16] = alloc.ainv
+        self._o = o
+        self.yaw_limit = bool(yaw_limit)
+        self._inp = np.empty(core.IN_DIM)
+        self._wr = np.empty(4)
+        self._nr = np.empty(4)
+        self._V = np.empty((32, 3))
+        self._M = np.empty((8, 3, 3))
+
+    # ---- construction from an environment ----------------------------------------------------
+    @classmethod
+    def for_env(cls, env, gains: GeometricGains | None = None, **gain_overrides) -> "GeometricPolicy":
+        """Build the controller for ``env`` (single, vector or SB3 vector env): observation
+        layout, control period, nominal airframe and action type come from the env, and the
+        default gains are ``GeometricGains.for_scenario`` of the env's scenario (the tuned
+        airframe defaults, or the scenario's preset).
+        ``gain_overrides`` are ``GeometricGains`` fields (or ``kr`` / ``kw`` multiples of the
+        nominal inertia) applied to the airframe's defaults, or to ``gains``."""
+        p = _env_attr(env, "nominal_params")
+        if p is None:
+            raise ValueError("env has no nominal_params (not a quad_env environment?)")
+        layout = _env_attr(env, "obs_layout")
+        ctrl_dt = _env_attr(env, "ctrl_dt")
+        action_type = _env_attr(env, "action_type", "thrust_torque")
+        if layout is None or ctrl_dt is None:
+            raise ValueError("env must expose obs_layout and ctrl_dt")
+        rates = _env_attr(env, "ctbr_max_rates") if action_type == "ctbr" else None
+        if gains is None:
+            sc = _env_attr(env, "scenario")
+            if sc is not None and hasattr(sc, "name"):
+                gains = GeometricGains.for_scenario(sc, p, **gain_overrides)
+            else:
+                gains = GeometricGains.for_airframe(p, **gain_overrides)
+        elif gain_overrides:
+            gains = gains.replace(**gain_overrides)
+        pol = cls(gains, nominal_params=p, ctrl_dt=float(ctrl_dt), obs_layout=layout,
+                  action_type=action_type, ctbr_max_rates=rates)
+        space = _env_attr(env, "single_observation_space") or _env_attr(env, "observation_space")
+        shape = getattr(space, "shape", None)
+        if shape:
+            width = shape[-1]
+            if width < pol.obs_dim:
+                raise ValueError(f"env observations have {width} entries, layout needs {pol.obs_dim}")
+            pol.obs_dim = int(width)
+        return pol
+
+    # ---- state -----------------------------------------------------------------------------
+    @property
+    def packed_gains(self) -> np.ndarray:
+        """The (G_DIM,) gains vector of the compiled core (read-only copy)."""
+        g = self._g.copy()
+        g.setflags(write=False)
+        return g
+
+    def initial_state(self, n: int = 1) -> np.ndarray:
+        """(n, ST_DIM) controller state at reset (nominal estimates)."""
+        return core.initial_state(n, self._g)
+
+    def reset_state(self, state: np.ndarray, mask=None) -> np.ndarray:
+        """A copy of ``state`` with the rows in ``mask`` (bool (N,), default all) reset."""
+        st = np.array(state, dtype=np.float64, copy=True)
+        m = np.ones(st.shape[0], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        core.reset_rows(st, m, self._g)
+        return st
+
+    # ---- SB3 PolicyPredictor ----------------------------------------------------------------
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """Normalized actions for a batch of observations (SB3 ``PolicyPredictor``).
+
+        Args:
+            observation: (N, obs_dim) or (obs_dim,) observations.
+            state: None (fresh controllers) or the (N, ST_DIM) array returned by the last call.
+            episode_start: (N,) bool; rows that are True are reset before computing.
+            deterministic: ignored (the controllers are deterministic).
+
+        Returns:
+            ``(actions, state)``: float32 (N, 4) (or (4,) for a 1-D observation) in [-1, 1],
+            and the new (N, ST_DIM) controller state (a new array; the input is not modified).
+
+        Raises:
+            ValueError: wrong observation width or state shape, non-finite observation or state.
+        """
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        if single:
+            obs = obs[None]
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(f"observation must have shape (N, {self.obs_dim}) or "
+                             f"({self.obs_dim},), got {np.shape(observation)}")
+        if obs.dtype != np.float64 and obs.dtype != np.float32:
+            obs = obs.astype(np.float64)
+        obs = np.ascontiguousarray(obs)
+        n = obs.shape[0]
+        if state is None:
+            st = core.initial_state(n, self._g)
+        else:
+            st = np.asarray(state, dtype=np.float64)
+            if st.shape != (n, core.ST_DIM):
+                raise ValueError(f"state must have shape ({n}, {core.ST_DIM}), got {st.shape} "
+                                 "(pass state=None to start fresh controllers)")
+            if episode_start is not None:
+                es = np.asarray(episode_start, dtype=bool).reshape(-1)
+                if es.shape != (n,):
+                    raise ValueError(f"episode_start must have shape ({n},), got {np.shape(episode_start)}")
+                if es.any():
+                    st = np.array(st, copy=True)
+                    core.reset_rows(st, es, self._g)
+            st = np.ascontiguousarray(st)
+        nst = np.empty((n, core.ST_DIM))
+        act = np.empty((n, 4))
+        if n >= core.PARALLEL_MIN_VEHICLES:
+            bad = _predict_parallel(obs, self._idx, st, nst, self._g, self.ctrl_dt, self._o, act)
+        else:
+            bad = _predict_serial(obs, self._idx, st, nst, self._g, self.ctrl_dt, self._o, act,
+                                  self._inp, self._wr, self._nr, self._V, self._M)
+        if bad >= 0:
+            what = "observation" if not np.all(np.isfinite(obs[bad])) else "state"
+            raise ValueError(f"non-finite {what} in row {bad}: refusing to compute an action")
+        act = act.astype(np.float32)
+        return (act[0] if single else act), nst
+
+    __call__ = predict
+
+    # ---- physical wrench (no normalization) ------------------------------------------------------
+    def compute_wrench(self, observation, state=None):
+        """``(wrench (N, 4) [f N, tau N m], new_state)`` of the controller law alone (before the
+        output stage), for analysis."""
+        obs = np.atleast_2d(np.asarray(observation, dtype=np.float64))
+        if obs.shape[1] != self.obs_dim:
+            raise ValueError(f"observation must have {self.obs_dim} entries, got {obs.shape[1]}")
+        if not np.all(np.isfinite(obs)):
+            raise ValueError("non-finite observation")
+        inp = np.ascontiguousarray(obs[:, self._idx])
+        st = core.initial_state(obs.shape[0], self._g) if state is None else state
+        f, tau, nst = core.controller_step(inp, st, self._g, self.ctrl_dt)
+        return np.column_stack([f, tau]), nst
+
+    # ---- diagnostics ---------------------------------------------------------------------------
+    def diagnostics(self, state) -> dict[str, np.ndarray]:
+        """Per-vehicle quantities for figures from a controller ``state`` (N, ST_DIM):
+        ``m_hat`` (N,) kg, ``J_hat`` (N, 3, 3) kg m^2, ``R_d`` (N, 3, 3), ``r_err`` (N, 3) rad,
+        ``w_err`` (N, 3) rad/s, ``thrust`` (N,) N and ``torque`` (N, 3) N m commanded by the law,
+        ``attitude_mode`` (N,), ``steps`` (N,) since reset, and the projection counters
+        ``clamp_count_mass`` / ``clamp_count_inertia`` (discrete-time clamps),
+        ``projection_active_mass`` / ``projection_active_inertia`` (steps with h > 0) and
+        ``h_max_mass`` / ``h_max_inertia``."""
+        st = np.atleast_2d(np.asarray(state, dtype=np.float64))
+        if st.shape[1] != core.ST_DIM:
+            raise ValueError(f"state must have shape (N, {core.ST_DIM}), got {st.shape}")
+        n = st.shape[0]
+        return dict(
+            m_hat=st[:, core.ST_MHAT].copy(),
+            J_hat=st[:, core.ST_JHAT:core.ST_JHAT + 9].reshape(n, 3, 3).copy(),
+            R_d=st[:, core.ST_RDPREV:core.ST_RDPREV + 9].reshape(n, 3, 3).copy(),
+            r_err=st[:, core.ST_RERR:core.ST_RERR + 3].copy(),
+            w_err=st[:, core.ST_WERR:core.ST_WERR + 3].copy(),
+            thrust=st[:, core.ST_WRENCH].copy(),
+            torque=st[:, core.ST_WRENCH + 1:core.ST_WRENCH + 4].copy(),
+            attitude_mode=st[:, core.ST_MODE].copy(),
+            steps=st[:, core.ST_STEPS].copy(),
+            clamp_count_mass=st[:, core.ST_CLAMP_M].copy(),
+            clamp_count_inertia=st[:, core.ST_CLAMP_J].copy(),
+            projection_active_mass=st[:, core.ST_ACTIVE_M].copy(),
+            projection_active_inertia=st[:, core.ST_ACTIVE_J].copy(),
+            h_max_mass=st[:, core.ST_HMAX_M].copy(),
+            h_max_inertia=st[:, core.ST_HMAX_J].copy(),
+        )
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}(action_type={self.action_type!r}, ctrl_dt={self.ctrl_dt}, "
+                f"gains={self.gains.name!r})")
+
+
+class AdaptiveGeometricPolicy(GeometricPolicy):
+    """The paper's controller: backstepping thrust with adaptive mass, log-map attitude with
+    ``J_l^-T``, adaptive inertia with the composite error, Gamma-projection on both."""
+
+    law = core.LAW_ADAPTIVE
+    name = "adaptive"
+
+
+class LeeGeometricPolicy(GeometricPolicy):
+    """[16] Lee, Leok, McClamroch 2010: trace attitude error, nominal mass and inertia, PD
+    position loop with gains matched to the backstepping loop."""
+
+    law = core.LAW_LEE
+    name = "lee"
+
+
+class LeeAdaptivePolicy(GeometricPolicy):
+    """[17] T. Lee's square-root attitude error with adaptive inertia, paired with the paper's
+    adaptive-mass backstepping position loop (``equations.md`` section 7)."""
+
+    law = core.LAW_LEE_ADAPTIVE
+    name = "lee-adaptive"
+
+
+class LogMapGeometricPolicy(GeometricPolicy):
+    """[22] the log-map geometric tracking controller with nominal mass and inertia."""
+
+    law = core.LAW_LOGMAP
+    name = "logmap"
