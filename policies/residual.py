@@ -1,0 +1,360 @@
+"""Residual reinforcement learning on top of a controller (the adaptive one by default).
+
+The learner acts with a *residual* ``a_res`` in ``[-1, 1]^4``; the action sent to the
+environment is
+
+    a = clip(a_base(obs) + scale * a_res, -1, 1)
+
+where ``a_base`` is the base controller's normalized action (any policy of ``policies.make``,
+by registry name, or any object with the ``predict`` protocol). The learner observes the
+environment's observation followed by the base action (4 floats, clipped to ``[-1, 1]``) and,
+optionally, the base controller's parameter estimates (``log(m_hat / m_nominal)`` and
+``log(diag(J_hat) / diag(J_nominal))``, 4 floats). A residual of zero reproduces the base
+controller exactly.
+
+* ``ResidualEnv(env, base="adaptive", scale=0.1)``: single-env ``gymnasium.Wrapper``.
+* ``ResidualVectorEnv(vec_env, base="adaptive", scale=0.1)``: ``gymnasium.vector.VectorWrapper``
+  for a (natively batched) vector env, in any autoreset mode; in ``SAME_STEP`` mode the
+  terminal observations in ``infos["final_obs"]`` are augmented as well (with the base action
+  the controller would have produced there), so value bootstrapping sees consistent inputs.
+* ``ResidualPolicy(base, model, scale=0.1)``: the trained residual composed with its base for
+  evaluation, with the stable-baselines3 ``predict`` protocol (batched or single observations,
+  controller memory in ``state``, rows reset where ``episode_start`` is True), so
+  ``stable_baselines3.common.evaluation.evaluate_policy`` runs it unchanged.
+
+Nothing here imports torch: ``model`` is anything with ``predict(obs, deterministic=...)``.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+__all__ = [
+    "DEFAULT_SCALE",
+    "ESTIMATE_DIM",
+    "ResidualEnv",
+    "ResidualVectorEnv",
+    "ResidualPolicy",
+    "make_base",
+    "residual_observation_space",
+]
+
+#: Default residual scale: a full residual moves each normalized action by 0.1 (thrust: 5 % of
+#: the nominal maximum thrust; torques: 10 % of what the nominal rotors can produce).
+DEFAULT_SCALE = 0.1
+#: Number of estimate features appended when ``include_estimates`` is on.
+ESTIMATE_DIM = 4
+#: Bound of the (log-ratio) estimate features.
+ESTIMATE_BOUND = 10.0
+
+
+def make_base(base: Any, env: Any) -> Any:
+    """The base controller: ``policies.make(base, env)`` for a registry name, else ``base``
+    itself (anything with ``predict(obs, state, episode_start, deterministic)``)."""
+    if isinstance(base, str):
+        import policies
+
+        return policies.make(base, env)
+    if not hasattr(base, "predict"):
+        raise TypeError(f"base must be a registry name or have predict(), got {base!r}")
+    return base
+
+
+def _scale_vector(scale, dim: int) -> np.ndarray:
+    s = np.asarray(scale, dtype=np.float64)
+    if s.ndim == 0:
+        s = np.full(dim, float(s))
+    if s.shape != (dim,) or not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise ValueError(f"scale must be a non-negative number or a ({dim},) array, got {scale!r}")
+    return s
+
+
+def _action_box(space: gym.Space) -> gym.spaces.Box:
+    if not isinstance(space, gym.spaces.Box) or len(space.shape) != 1:
+        raise TypeError(f"residual RL needs a 1-D Box action space, got {space!r}")
+    if not (np.all(space.low == -1.0) and np.all(space.high == 1.0)):
+        raise ValueError(f"residual RL needs a normalized action space [-1, 1], got {space!r}")
+    return space
+
+
+def residual_observation_space(obs_space: gym.Space, act_dim: int,
+                               include_estimates: bool = False) -> gym.spaces.Box:
+    """The learner's observation space: the env's, then the base action, then (optionally)
+    the estimate features."""
+    if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
+        raise TypeError(f"residual RL needs a 1-D Box observation space, got {obs_space!r}")
+    lows = [obs_space.low.astype(np.float32), -np.ones(act_dim, np.float32)]
+    highs = [obs_space.high.astype(np.float32), np.ones(act_dim, np.float32)]
+    if include_estimates:
+        lows.append(np.full(ESTIMATE_DIM, -ESTIMATE_BOUND, np.float32))
+        highs.append(np.full(ESTIMATE_DIM, ESTIMATE_BOUND, np.float32))
+    return gym.spaces.Box(np.concatenate(lows), np.concatenate(highs), dtype=np.float32)
+
+
+def _nominal(env: Any):
+    for e in (env, getattr(env, "unwrapped", None)):
+        if e is not None:
+            try:
+                p = getattr(e, "nominal_params")
+            except AttributeError:
+                continue
+            if p is not None:
+                return p
+    get_attr = getattr(env, "get_attr", None)  # gymnasium's Sync/AsyncVectorEnv
+    if get_attr is not None:
+        try:
+            return get_attr("nominal_params")[0]
+        except Exception:
+            return None
+    return None
+
+
+class _Residual:
+    """The arithmetic shared by the wrappers and ``ResidualPolicy``."""
+
+    def _setup(self, base: Any, scale, act_dim: int, include_estimates: bool, nominal) -> None:
+        self.base = base
+        self.scale = _scale_vector(scale, act_dim)
+        self.act_dim = act_dim
+        self.include_estimates = bool(include_estimates)
+        if self.include_estimates:
+            if nominal is None:
+                raise ValueError("include_estimates needs the env's nominal_params")
+            if not hasattr(base, "diagnostics"):
+                raise ValueError("include_estimates needs a base controller with diagnostics()")
+            self._m_nom = float(nominal.mass)
+            self._J_nom = np.diag(np.asarray(nominal.inertia, dtype=np.float64)).copy()
+
+    def _base_predict(self, obs: np.ndarray, state, episode_start: np.ndarray):
+        a, state = self.base.predict(obs, state=state, episode_start=episode_start,
+                                     deterministic=True)
+        a = np.asarray(a)
+        if a.ndim == 1:
+            a = a[None]
+        return a, state
+
+    def _estimates(self, state, n: int) -> np.ndarray:
+        d = self.base.diagnostics(state)
+        m = np.asarray(d["m_hat"], dtype=np.float64).reshape(n)
+        J = np.asarray(d["J_hat"], dtype=np.float64).reshape(n, 3, 3)
+        Jd = np.diagonal(J, axis1=1, axis2=2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            feats = np.concatenate([np.log(m / self._m_nom)[:, None], np.log(Jd / self._J_nom)], axis=1)
+        feats = np.nan_to_num(feats, nan=0.0, posinf=ESTIMATE_BOUND, neginf=-ESTIMATE_BOUND)
+        return np.clip(feats, -ESTIMATE_BOUND, ESTIMATE_BOUND)
+
+    def _augment(self, obs: np.ndarray, base_action: np.ndarray, state) -> np.ndarray:
+        parts = [np.asarray(obs, dtype=np.float32),
+                 np.clip(base_action, -1.0, 1.0).astype(np.float32)]
+        if self.include_estimates:
+            parts.append(self._estimates(state, obs.shape[0]).astype(np.float32))
+        return np.concatenate(parts, axis=1)
+
+    def _apply(self, base_action: np.ndarray, residual: np.ndarray) -> np.ndarray:
+        """``clip(base + scale * residual, -1, 1)`` in the base action's dtype (a zero residual
+        gives back exactly the clipped base action)."""
+        residual = np.asarray(residual)
+        if residual.shape != base_action.shape:
+            raise ValueError(f"residual action must have shape {base_action.shape[1:]} per env, "
+                             f"got {residual.shape}")
+        if not np.all(np.isfinite(residual)):
+            raise ValueError("residual action contains NaN or inf")
+        res = np.clip(residual.astype(np.float64), -1.0, 1.0) * self.scale
+        dtype = base_action.dtype if np.issubdtype(base_action.dtype, np.floating) else np.float32
+        return np.clip(base_action + res.astype(dtype), -1.0, 1.0).astype(dtype, copy=False)
+
+
+class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
+    """Single-env residual wrapper: action ``a_res`` in ``[-1, 1]^4``, applied action
+    ``clip(base(obs) + scale * a_res, -1, 1)``; observation ``[obs, base_action(, estimates)]``.
+
+    ``info`` gains ``base_action``, ``residual_action`` and ``applied_action`` after a step.
+
+    Args:
+        env: a quad_env env (or any env with a normalized 1-D Box action space).
+        base: registry name (``"adaptive"``, ``"lee"``, ...) or a predict-protocol policy.
+        scale: residual scale, a number or one per action component.
+        include_estimates: append the base controller's mass/inertia estimate features.
+    """
+
+    def __init__(self, env: gym.Env, base: Any = "adaptive", scale=DEFAULT_SCALE,
+                 include_estimates: bool = False) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, base=base, scale=scale,
+                                                 include_estimates=include_estimates)
+        gym.Wrapper.__init__(self, env)
+        space = _action_box(env.action_space)
+        self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env))
+        self.observation_space = residual_observation_space(env.observation_space, self.act_dim,
+                                                            self.include_estimates)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, space.shape, dtype=np.float32)
+        self._state = None
+        self._base_action: np.ndarray | None = None
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._observe(obs, True), info
+
+    def _observe(self, obs, start: bool) -> np.ndarray:
+        ob = np.asarray(obs)[None]
+        self._base_action, self._state = self._base_predict(ob, self._state, np.array([start]))
+        return self._augment(ob, self._base_action, self._state)[0]
+
+    def step(self, action):
+        if self._base_action is None:
+            raise RuntimeError("call reset() before step()")
+        res = np.asarray(action)
+        applied = self._apply(self._base_action, res.reshape(1, -1) if res.ndim == 1 else res)
+        base_action = self._base_action[0]
+        obs, reward, terminated, truncated, info = self.env.step(applied[0])
+        info = dict(info)
+        info["base_action"] = base_action
+        info["residual_action"] = np.asarray(action, dtype=np.float32)
+        info["applied_action"] = applied[0]
+        return self._observe(obs, False), reward, terminated, truncated, info
+
+
+def _autoreset_mode(env) -> gym.vector.AutoresetMode:
+    mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
+    if isinstance(mode, str):
+        for m in gym.vector.AutoresetMode:
+            if mode in (m.value, m.name, m.name.lower()):
+                return m
+        raise ValueError(f"unknown autoreset mode {mode!r}")
+    return mode
+
+
+class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
+    """Vector-env residual wrapper (one base controller batched over all sub-envs).
+
+    Works in every autoreset mode of the wrapped env (``metadata["autoreset_mode"]``):
+    the controller memory of a sub-env is reset when that sub-env starts a new episode
+    (``NEXT_STEP``: on the step after the one that ended; ``SAME_STEP``: on the ending step, and
+    ``infos["final_obs"]`` is augmented; ``DISABLED``: on ``reset(options={"reset_mask": m})``).
+    Same arguments as ``ResidualEnv``.
+    """
+
+    def __init__(self, env: gym.vector.VectorEnv, base: Any = "adaptive", scale=DEFAULT_SCALE,
+                 include_estimates: bool = False) -> None:
+        gym.vector.VectorWrapper.__init__(self, env)
+        space = _action_box(env.single_action_space)
+        self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env))
+        self.single_observation_space = residual_observation_space(
+            env.single_observation_space, self.act_dim, self.include_estimates)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
+                                                              self.num_envs)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, space.shape, dtype=np.float32)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+        self._mode = _autoreset_mode(env)
+        self._state = None
+        self._base_action: np.ndarray | None = None
+        self._prev_done = np.zeros(self.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        start = np.ones(self.num_envs, dtype=bool)
+        if options and options.get("reset_mask") is not None and self._state is not None:
+            start = np.asarray(options["reset_mask"], dtype=bool).reshape(self.num_envs)
+            if self._mode == gym.vector.AutoresetMode.NEXT_STEP:
+                start = start | self._prev_done
+        if self._mode == gym.vector.AutoresetMode.NEXT_STEP:
+            self._prev_done = self._prev_done & ~start
+        self._base_action, self._state = self._base_predict(np.asarray(obs), self._state, start)
+        return self._augment(np.asarray(obs), self._base_action, self._state), info
+
+    def step(self, actions):
+        if self._base_action is None:
+            raise RuntimeError("call reset() before step()")
+        applied = self._apply(self._base_action, np.asarray(actions).reshape(self._base_action.shape))
+        obs, rewards, terminations, truncations, infos = self.env.step(applied)
+        obs = np.asarray(obs)
+        done = np.logical_or(terminations, truncations)
+        if self._mode == gym.vector.AutoresetMode.SAME_STEP:
+            if np.any(done) and "final_obs" in infos:
+                infos = dict(infos)
+                infos["final_obs"] = self._augment_final(infos, done, obs)
+            start = done
+        elif self._mode == gym.vector.AutoresetMode.NEXT_STEP:
+            start = self._prev_done
+            self._prev_done = done.copy()
+        else:
+            start = np.zeros(self.num_envs, dtype=bool)
+        self._base_action, self._state = self._base_predict(obs, self._state, start)
+        return (self._augment(obs, self._base_action, self._state), rewards, terminations,
+                truncations, infos)
+
+    def _augment_final(self, infos: dict, done: np.ndarray, obs: np.ndarray):
+        """Augment the terminal observations with the base action the controller (continuing
+        its episode, on a copy of its memory) would produce there."""
+        final = infos["final_obs"]
+        mask = np.asarray(infos.get("_final_obs", done), dtype=bool)
+        rows = np.array(obs, dtype=np.float32, copy=True)
+        for i in np.flatnonzero(mask):
+            rows[i] = np.asarray(final[i], dtype=np.float32)
+        st = copy.deepcopy(self._state)
+        a, st = self._base_predict(rows, st, np.zeros(self.num_envs, dtype=bool))
+        aug = self._augment(rows, a, st)
+        if isinstance(final, np.ndarray) and final.dtype != object:
+            out = np.zeros((self.num_envs, aug.shape[1]), dtype=np.float32)
+            out[mask] = aug[mask]
+            return out
+        out = np.empty(self.num_envs, dtype=object)
+        for i in range(self.num_envs):
+            out[i] = aug[i] if mask[i] else None
+        return out
+
+
+class ResidualPolicy(_Residual):
+    """A trained residual composed with its base controller (``predict`` protocol).
+
+    ``predict(obs, state, episode_start, deterministic)`` computes the base action (controller
+    memory in ``state``, reset where ``episode_start`` is True), builds the residual
+    observation exactly as the training wrappers do, normalizes it with ``normalize`` (the
+    training run's observation statistics, if any), asks ``model.predict`` for the residual and
+    returns ``clip(base + scale * residual, -1, 1)``.
+
+    Args:
+        base: a predict-protocol policy (use ``make_base(name, env)`` for a registry name).
+        model: anything with ``predict(obs, deterministic=...) -> (action, _)`` (an SB3 model),
+            or a callable ``obs -> action``.
+        scale: the residual scale used in training.
+        include_estimates: as in training.
+        nominal: the env's ``nominal_params`` (needed with ``include_estimates``).
+        normalize: ``obs -> normalized obs`` applied before ``model`` (or None).
+    """
+
+    def __init__(self, base: Any, model: Any, scale=DEFAULT_SCALE, include_estimates: bool = False,
+                 nominal=None, normalize: Callable[[np.ndarray], np.ndarray] | None = None,
+                 act_dim: int = 4) -> None:
+        self._setup(base, scale, act_dim, include_estimates, nominal)
+        self.model = model
+        self.normalize = normalize
+
+    def _residual(self, aug: np.ndarray, deterministic: bool) -> np.ndarray:
+        x = self.normalize(aug) if self.normalize is not None else aug
+        if hasattr(self.model, "predict"):
+            a, _ = self.model.predict(x, deterministic=deterministic)
+        else:
+            a = self.model(x)
+        return np.asarray(a).reshape(aug.shape[0], self.act_dim)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        if single:
+            obs = obs[None]
+        n = obs.shape[0]
+        if episode_start is None:
+            episode_start = np.full(n, state is None)
+        episode_start = np.asarray(episode_start, dtype=bool).reshape(n)
+        base_action, state = self._base_predict(obs, state, episode_start)
+        aug = self._augment(obs, base_action, state)
+        applied = self._apply(base_action, self._residual(aug, deterministic))
+        return (applied[0] if single else applied), state
+
+    def diagnostics(self, state):
+        """The base controller's diagnostics."""
+        return self.base.diagnostics(state)

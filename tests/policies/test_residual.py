@@ -1,0 +1,208 @@
+"""Residual wrappers and ResidualPolicy: bookkeeping (on a toy task with Gymnasium's own vector
+envs, every autoreset mode) and the quadrotor env (zero residual == base controller, env
+checkers)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+from policies.residual import (ESTIMATE_DIM, ResidualEnv, ResidualPolicy, ResidualVectorEnv,
+                               residual_observation_space)
+from tests.train.toy import ToyEnv, ToyPID
+
+N = 3
+
+
+def _toy_vec(mode, max_steps=25):
+    return SyncVectorEnv([lambda: ToyEnv(max_steps) for _ in range(N)], autoreset_mode=mode)
+
+
+class LinearModel:
+    """Deterministic stand-in for a trained residual: ``tanh(W x)``."""
+
+    def __init__(self, dim, act_dim=4, seed=0):
+        self.W = np.random.default_rng(seed).normal(0, 0.3, (act_dim, dim))
+
+    def predict(self, obs, deterministic=True):
+        return np.tanh(np.asarray(obs, dtype=np.float64) @ self.W.T).astype(np.float32), None
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_zero_residual_reproduces_base_toy(mode):
+    ref = _toy_vec(mode)
+    res = ResidualVectorEnv(_toy_vec(mode), base=ToyPID(), include_estimates=True)
+    base = ToyPID()
+    o1, _ = ref.reset(seed=3)
+    o2, _ = res.reset(seed=3)
+    state, start, prev_done = None, np.ones(N, bool), np.zeros(N, bool)
+    ended = 0
+    for _ in range(80):
+        a, state = base.predict(o1, state, start)
+        o1, r1, te1, tr1, i1 = ref.step(a)
+        o2, r2, te2, tr2, i2 = res.step(np.zeros((N, 4), np.float32))
+        np.testing.assert_array_equal(o1, o2[:, :10])
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(te1, te2)
+        np.testing.assert_array_equal(tr1, tr2)
+        done = te1 | tr1
+        ended += int(done.sum())
+        if mode == AutoresetMode.SAME_STEP:
+            start = done
+            for i in np.flatnonzero(done):
+                assert i2["final_obs"][i].shape == (10 + 4 + ESTIMATE_DIM,)
+                np.testing.assert_array_equal(i2["final_obs"][i][:10], i1["final_obs"][i])
+        else:
+            start, prev_done = prev_done, done
+    assert ended >= N  # episodes ended and restarted during the comparison
+
+
+def test_zero_residual_reproduces_base_single_toy():
+    env, ref, base = ResidualEnv(ToyEnv(), base=ToyPID()), ToyEnv(), ToyPID()
+    o2, _ = env.reset(seed=5)
+    o1, _ = ref.reset(seed=5)
+    state, start = None, True
+    for _ in range(60):
+        a, state = base.predict(o1, state, np.array([start]))
+        start = False
+        o1, r1, t1, tr1, _ = ref.step(a)
+        o2, r2, t2, tr2, info = env.step(np.zeros(4, np.float32))
+        np.testing.assert_array_equal(o1, o2[:10])
+        np.testing.assert_array_equal(info["applied_action"], a)
+        assert r1 == r2 and t1 == t2 and tr1 == tr2
+        if t1 or tr1:
+            break
+
+
+def test_residual_policy_matches_wrapper_toy():
+    """The composed ResidualPolicy acting on raw observations applies exactly the actions the
+    wrapper applies for the same residual model."""
+    mode = AutoresetMode.SAME_STEP
+    venv = ResidualVectorEnv(_toy_vec(mode), base=ToyPID(), scale=0.3, include_estimates=True)
+    model = LinearModel(venv.single_observation_space.shape[0])
+    norm = lambda x: x * 0.5  # noqa: E731  (a stand-in for observation normalization)
+    pol = ResidualPolicy(ToyPID(), model, scale=0.3, include_estimates=True,
+                         nominal=ToyEnv.nominal_params, normalize=norm)
+    raw = _toy_vec(mode)
+    obs_w, _ = venv.reset(seed=1)
+    obs_r, _ = raw.reset(seed=1)
+    state, start = None, np.ones(N, bool)
+    for _ in range(70):
+        res, _ = model.predict(norm(obs_w))
+        applied_p, state = pol.predict(obs_r, state, start)
+        expected = np.clip(np.clip(obs_w[:, 10:14], -1, 1) + 0.3 * res, -1, 1)
+        np.testing.assert_allclose(applied_p, expected, rtol=0, atol=1e-6)
+        obs_w, _, te, tr, _ = venv.step(res)
+        obs_r, _, te2, tr2, _ = raw.step(applied_p)
+        np.testing.assert_array_equal(obs_w[:, :10], obs_r)
+        start = te | tr
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+def test_residual_spaces_and_checkers_toy():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = ResidualEnv(ToyEnv(), base=ToyPID(), include_estimates=True)
+    assert env.observation_space.shape == (10 + 4 + ESTIMATE_DIM,)
+    assert env.action_space == gym.spaces.Box(-1, 1, (4,), np.float32)
+    check_env(env, skip_render_check=True)
+    sb3_check_env(ResidualEnv(ToyEnv(), base=ToyPID()), warn=True)
+
+
+def test_bad_inputs_toy():
+    env = ResidualEnv(ToyEnv(), base=ToyPID())
+    with pytest.raises(RuntimeError):
+        env.step(np.zeros(4, np.float32))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="NaN"):
+        env.step(np.array([np.nan, 0, 0, 0], np.float32))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(3, np.float32))
+    with pytest.raises(ValueError, match="scale"):
+        ResidualEnv(ToyEnv(), base=ToyPID(), scale=-1.0)
+    with pytest.raises(TypeError):
+        ResidualEnv(ToyEnv(), base=object())
+    with pytest.raises(TypeError):
+        residual_observation_space(gym.spaces.Discrete(3), 4)
+
+
+def test_residual_is_scaled_and_clipped_toy():
+    env = ResidualEnv(ToyEnv(), base=ToyPID(), scale=[0.5, 0.0, 0.25, 1.0])
+    obs, _ = env.reset(seed=2)
+    base = obs[10:14].copy()
+    _, _, _, _, info = env.step(np.array([1.0, 1.0, -1.0, 3.0], np.float32))
+    want = np.clip(base + np.array([0.5, 0.0, -0.25, 1.0]), -1, 1)
+    np.testing.assert_allclose(info["applied_action"], want, atol=1e-7)
+    np.testing.assert_allclose(info["base_action"], base, atol=1e-7)
+
+
+# ---- the quadrotor env ------------------------------------------------------------------------
+def _policies_make():
+    import policies
+
+    if not hasattr(policies, "make"):
+        pytest.skip("policies.make (controllers) not available")
+    return policies.make
+
+
+@pytest.mark.parametrize("env_id", ["quad_env/Figure8-v0", "quad_env/RandomTrack-v0"])
+def test_zero_residual_reproduces_adaptive_vector(env_id):
+    make = _policies_make()
+    import quad_env  # noqa: F401
+
+    kw = dict(num_envs=4, vectorization_mode="vector_entry_point",
+              autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=150)
+    if env_id.endswith("Figure8-v0"):
+        kw["scenario"] = "figure8-uncertain"
+    ref = gym.make_vec(env_id, **kw)
+    res = ResidualVectorEnv(gym.make_vec(env_id, **kw), base="adaptive", include_estimates=True)
+    base = make("adaptive", ref)
+    o1, _ = ref.reset(seed=11)
+    o2, _ = res.reset(seed=11)
+    state, start = None, np.ones(4, bool)
+    for _ in range(400):  # crosses episode ends (150 steps) twice
+        a, state = base.predict(o1, state=state, episode_start=start, deterministic=True)
+        o1, r1, te1, tr1, _ = ref.step(a)
+        o2, r2, te2, tr2, _ = res.step(np.zeros((4, 4), np.float32))
+        np.testing.assert_array_equal(o1, o2[:, :50])
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(te1 | tr1, te2 | tr2)
+        start = te1 | tr1
+    assert res.single_observation_space.shape == (50 + 4 + ESTIMATE_DIM,)
+
+
+def test_zero_residual_reproduces_adaptive_single():
+    make = _policies_make()
+    import quad_env  # noqa: F401
+
+    ref = gym.make("quad_env/Helix-v0", uncertainty="mJ", max_episode_steps=300)
+    env = ResidualEnv(gym.make("quad_env/Helix-v0", uncertainty="mJ", max_episode_steps=300))
+    base = make("adaptive", ref)
+    o1, _ = ref.reset(seed=0)
+    o2, _ = env.reset(seed=0)
+    state = None
+    for k in range(300):
+        a, state = base.predict(o1, state=state, episode_start=np.array([k == 0]), deterministic=True)
+        o1, r1, t1, tr1, _ = ref.step(np.asarray(a).reshape(4))
+        o2, r2, t2, tr2, _ = env.step(np.zeros(4, np.float32))
+        np.testing.assert_array_equal(o1, o2[:50])
+        assert r1 == r2
+        if t1 or tr1:
+            break
+
+
+@pytest.mark.filterwarnings("ignore:.*different from the unwrapped version")
+@pytest.mark.parametrize("include_estimates", [False, True])
+def test_check_env_residual_quadrotor(include_estimates):
+    _policies_make()
+    import quad_env  # noqa: F401
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = ResidualEnv(gym.make("quad_env/RandomTrack-v0").unwrapped, include_estimates=include_estimates)
+    check_env(env, skip_render_check=True)
+    sb3_check_env(ResidualEnv(gym.make("quad_env/RandomTrack-v0").unwrapped,
+                              include_estimates=include_estimates), warn=True)

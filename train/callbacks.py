@@ -1,0 +1,179 @@
+"""Training callbacks: periodic/signal checkpoints, wall-clock budget, evaluation on the paper
+tracks with tracking metrics, and signal handling."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+from train.checkpoint import save_checkpoint, save_model_dir
+from train.tracks import EpisodeMetrics
+
+__all__ = ["StopFlag", "handle_signals", "CheckpointCallback", "TrackEvalCallback"]
+
+
+class StopFlag:
+    """Set by the signal handlers; read by ``CheckpointCallback``."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+
+@contextlib.contextmanager
+def handle_signals(flag: StopFlag, signals=(signal.SIGINT, signal.SIGTERM)):
+    """While active, SIGINT/SIGTERM set ``flag`` (training stops at the next step with a
+    checkpoint); a second SIGINT raises ``KeyboardInterrupt`` at once. Main thread only
+    (elsewhere a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+    previous = {}
+
+    def handler(signum, frame):
+        if flag.signal is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        flag.signal = signum
+
+    for s in signals:
+        previous[s] = signal.getsignal(s)
+        signal.signal(s, handler)
+    try:
+        yield flag
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+class CheckpointCallback(BaseCallback):
+    """Checkpoint every ``freq`` env steps (all envs together), and when ``stop_flag`` is set
+    (SIGINT/SIGTERM) or the wall-clock budget ``max_wall_time`` (s) is spent, then stop.
+
+    ``extra()`` returns what goes into each checkpoint's ``state.json`` besides the step count
+    (wall time so far, evaluation history)."""
+
+    def __init__(self, out: str | Path, freq: int, stop_flag: StopFlag | None = None,
+                 max_wall_time: float | None = None, extra: Callable[[], dict] | None = None,
+                 keep: int = 2, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.out = Path(out)
+        self.freq = int(freq)
+        self.stop_flag = stop_flag
+        self.max_wall_time = max_wall_time
+        self.extra = extra or (lambda: {})
+        self.keep = keep
+        self.stop_reason: str | None = None
+        self._next = None
+        self._t0 = None
+        self.last_saved: int | None = None
+
+    def _on_training_start(self) -> None:
+        self._t0 = time.monotonic()
+        if self.freq > 0:
+            self._next = (self.num_timesteps // self.freq + 1) * self.freq
+
+    def save(self, reason: str) -> Path:
+        p = save_checkpoint(self.model, self.out, reason=reason, keep=self.keep, extra=self.extra())
+        self.last_saved = int(self.num_timesteps)
+        if self.verbose:
+            print(f"[train] checkpoint {p} ({reason}, {self.num_timesteps} steps)", flush=True)
+        return p
+
+    def _on_step(self) -> bool:
+        if self.stop_flag:
+            name = signal.Signals(self.stop_flag.signal).name
+            self.stop_reason = f"signal {name}"
+            self.save(self.stop_reason)
+            return False
+        if self.max_wall_time is not None and time.monotonic() - self._t0 >= self.max_wall_time:
+            self.stop_reason = f"wall-clock budget {self.max_wall_time:.0f} s"
+            self.save("wall-clock budget")
+            return False
+        if self._next is not None and self.num_timesteps >= self._next:
+            self.save("periodic")
+            self._next = (self.num_timesteps // self.freq + 1) * self.freq
+        return True
+
+
+class TrackEvalCallback(EvalCallback):
+    """SB3's ``EvalCallback`` on one paper track, also computing the tracking metrics (position
+    MSE per axis over ``t >= t_start``, crash rate) from the step infos and logging them as
+    ``eval/<label>/pos_mse`` etc. With ``best_dir`` set, the model (+ VecNormalize statistics)
+    with the lowest mean position MSE (crashed episodes count as infinite) is saved there."""
+
+    def __init__(self, eval_env, label: str, t_start: float = 0.0, best_dir: str | Path | None = None,
+                 history: list | None = None, **kwargs) -> None:
+        kwargs.setdefault("best_model_save_path", None)
+        super().__init__(eval_env, **kwargs)
+        self.label = label
+        self.t_start = t_start
+        self.best_dir = Path(best_dir) if best_dir else None
+        self.best_mse = math.inf
+        self.history = history if history is not None else []
+        self._metrics: EpisodeMetrics | None = None
+        self._t0 = time.monotonic()
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        super()._log_success_callback(locals_, globals_)
+        n_envs = self.eval_env.num_envs
+        per_env = -(-self.n_eval_episodes // n_envs)
+        if self._metrics is None:
+            self._metrics = EpisodeMetrics(n_envs * per_env, self.t_start)
+        info = locals_["info"]
+        if "position_error" not in info:
+            return
+        i = int(locals_["i"])
+        k = i * per_env + int(locals_["episode_counts"][i])  # episode slot
+        done = bool(locals_["done"])
+        truncated = bool(info.get("TimeLimit.truncated", False))
+        self._metrics.add(k, info, terminated=done and not truncated, truncated=done and truncated)
+
+    def _on_step(self) -> bool:
+        evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        if evaluating:
+            self._metrics = None
+        cont = super()._on_step()
+        if evaluating and self._metrics is not None:
+            r = self._metrics.result()
+            used = self._metrics.done
+            crashed = r["crashed"][used]
+            mse = r["mse"][used]
+            per_ep = np.where(crashed, np.inf, mse.sum(axis=1))
+            ok = ~crashed
+            mean_axes = np.nanmean(mse[ok], axis=0) if ok.any() else np.full(3, np.nan)
+            row = {
+                "track": self.label,
+                "num_timesteps": int(self.num_timesteps),
+                "wall_time": time.monotonic() - self._t0,
+                "mean_reward": float(self.last_mean_reward),
+                "pos_mse": float(np.mean(per_ep)),
+                "pos_mse_x": float(mean_axes[0]),
+                "pos_mse_y": float(mean_axes[1]),
+                "pos_mse_z": float(mean_axes[2]),
+                "crash_rate": float(np.mean(crashed)),
+            }
+            self.history.append(row)
+            for k in ("pos_mse", "pos_mse_x", "pos_mse_y", "pos_mse_z", "crash_rate"):
+                self.logger.record(f"eval/{self.label}/{k}", row[k])
+            self.logger.record(f"eval/{self.label}/mean_reward", row["mean_reward"])
+            if self.verbose:
+                print(f"[eval] {self.label} @ {self.num_timesteps}: pos MSE {row['pos_mse']:.4g} "
+                      f"(x {row['pos_mse_x']:.3g}, y {row['pos_mse_y']:.3g}, z {row['pos_mse_z']:.3g})"
+                      f", crash rate {row['crash_rate']:.2f}, reward {row['mean_reward']:.1f}",
+                      flush=True)
+            if self.best_dir is not None and row["pos_mse"] < self.best_mse:
+                self.best_mse = row["pos_mse"]
+                save_model_dir(self.model, self.best_dir,
+                               extra={"track": self.label, "pos_mse": row["pos_mse"]})
+            self.logger.dump(self.num_timesteps)
+        return cont

@@ -1,0 +1,84 @@
+# PPO hyperparameters, rl-zoo3 style: one entry per env id and mode.
+#   "<env id>"            learned from scratch          "<env id>:residual"   residual (--residual BASE)
+#   "default" / "default:residual" apply to env ids without an entry of their own.
+# Meta keys (n_envs, n_timesteps, policy, normalize, env_kwargs, eval_env_kwargs, residual_scale,
+# include_estimates, eval_tracks, eval_freq, checkpoint_freq) configure the run; every other key
+# goes to stable_baselines3.PPO(...). Schedules: "lin_<x>" decays linearly from x to 0.
+
+default:
+  n_envs: 16
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-0.5)"
+
+default:residual:
+  n_envs: 16
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  residual_scale: 0.1
+  include_estimates: true
+  n_steps: 256
+  batch_size: 1024
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)"
+
+# The training env. env_kwargs.randomize keeps the motor time constant in 5-40 ms (the env's
+# default now; an earlier default reached 0 s, where the 1 kHz RK4 of the motor lag diverged).
+quad_env/RandomTrack-v0:
+  n_envs: 64
+  n_timesteps: !!float 2e7
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  env_kwargs: {randomize: {motor_time_constant: [0.005, 0.04]}}
+  eval_tracks: [helix-uncertain, figure8-uncertain, figure8-randomized, hover]
+  eval_freq: !!float 1e6
+  checkpoint_freq: !!float 5e5
+  n_steps: 128
+  batch_size: 2048
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
+
+quad_env/RandomTrack-v0:residual:
+  n_envs: 64
+  n_timesteps: !!float 2e7
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
+  env_kwargs: {randomize: {motor_time_constant: [0.005, 0.04]}}
+  residual_scale: 0.1
+  include_estimates: true
+  eval_tracks: [helix-uncertain, figure8-uncertain, figure8-randomized, hover]
+  eval_freq: !!float 1e6
+  checkpoint_freq: !!float 5e5
+  n_steps: 128
+  batch_size: 2048
+  n_epochs: 5
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[128, 128]), log_std_init=-1.5)"

@@ -1,0 +1,100 @@
+"""Environment construction for training and evaluation.
+
+``make_gym_vec`` builds the natively batched vector env (``gym.make_vec`` through the env's
+``vector_entry_point``, SAME_STEP autoreset), optionally wrapped in ``ResidualVectorEnv``;
+``make_sb3_vec`` puts the SB3 ``VecEnv`` adapter of ``quad_env.sb3`` on top, then
+``VecNormalize`` when asked.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+__all__ = ["make_gym_vec", "make_sb3_vec", "to_sb3", "make_single", "register_envs"]
+
+SAME_STEP = gym.vector.AutoresetMode.SAME_STEP
+
+
+def register_envs(env_id: str) -> None:
+    """Import the package that registers ``env_id`` (``quad_env`` for ``quad_env/...``)."""
+    ns = env_id.split("/")[0] if "/" in env_id else None
+    if ns:
+        try:
+            __import__(ns)
+        except ImportError:
+            pass
+
+
+def make_gym_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *,
+                 residual: str | Any | None = None, residual_scale=0.1,
+                 include_estimates: bool = False, autoreset_mode=SAME_STEP) -> gym.vector.VectorEnv:
+    """The natively batched vector env (SAME_STEP autoreset by default), with the residual
+    wrapper when ``residual`` names a base controller."""
+    register_envs(env_id)
+    kwargs = dict(env_kwargs or {})
+    spec = gym.spec(env_id)
+    if spec.vector_entry_point is not None:
+        env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point",
+                           autoreset_mode=autoreset_mode, **kwargs)
+    else:
+        env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync",
+                           vector_kwargs={"autoreset_mode": autoreset_mode}, **kwargs)
+    if residual is not None:
+        from policies.residual import ResidualVectorEnv
+
+        env = ResidualVectorEnv(env, base=residual, scale=residual_scale,
+                                include_estimates=include_estimates)
+    return env
+
+
+def make_single(env_id: str, env_kwargs: dict | None = None, *, residual=None,
+                residual_scale=0.1, include_estimates: bool = False) -> gym.Env:
+    """One env through ``gym.make`` (with the residual wrapper when asked)."""
+    register_envs(env_id)
+    env = gym.make(env_id, **dict(env_kwargs or {}))
+    if residual is not None:
+        from policies.residual import ResidualEnv
+
+        env = ResidualEnv(env, base=residual, scale=residual_scale, include_estimates=include_estimates)
+    return env
+
+
+def to_sb3(vec_env: gym.vector.VectorEnv, info_keys=()):
+    """Wrap a gymnasium vector env (SAME_STEP autoreset) in the SB3 ``VecEnv`` adapter of
+    ``quad_env.sb3`` (``info_keys``: per-step info entries copied into every sub-env's info)."""
+    from quad_env.sb3 import QuadrotorSB3VecEnv
+
+    venv = QuadrotorSB3VecEnv(vec_env, info_keys=tuple(info_keys))
+    # the adapter takes the native env's spaces; a wrapper (the residual one) changes them
+    venv.observation_space = vec_env.single_observation_space
+    venv.action_space = vec_env.single_action_space
+    return venv
+
+
+#: per-step info entries the evaluation callbacks read
+EVAL_INFO_KEYS = ("position_error", "time", "applied_wrench")
+
+
+def make_sb3_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *, residual=None,
+                 residual_scale=0.1, include_estimates: bool = False, seed: int | None = None,
+                 normalize: dict | None = None, training: bool = True, gamma: float = 0.99,
+                 info_keys=()):
+    """SB3 ``VecEnv`` for training or evaluation: native vector env -> (residual) -> adapter ->
+    (``VecNormalize`` with ``normalize`` kwargs; ``training=False`` freezes the statistics and
+    returns raw rewards). A ``VecMonitor`` records episode returns and lengths."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    venv = VecMonitor(to_sb3(make_gym_vec(env_id, n_envs, env_kwargs, residual=residual,
+                                          residual_scale=residual_scale,
+                                          include_estimates=include_estimates), info_keys))
+    if seed is not None:
+        venv.seed(seed)
+    if normalize is not None:
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        kw = dict(normalize)
+        kw.setdefault("gamma", gamma)
+        if not training:
+            kw["norm_reward"] = False
+        venv = VecNormalize(venv, training=training, **kw)
+    return venv

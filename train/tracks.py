@@ -1,0 +1,152 @@
+"""The paper's tracks as (env id, keyword arguments), shared by training-time evaluation and
+``python -m evaluate compare``; and the tracking metrics computed from step infos."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Track", "TRACKS", "CONDITIONS", "track", "track_kwargs", "EpisodeMetrics", "RANDOMIZED_MASS_INERTIA"]
+
+
+@dataclass(frozen=True)
+class Track:
+    """A paper track: the registered env id, the keyword arguments of its nominal variant, the
+    start of the tracking phase used for the MSE (s), and whether it has attitude-only
+    segments (the flip)."""
+
+    name: str
+    env_id: str
+    kwargs: dict = field(default_factory=dict)
+    t_start: float = 0.0
+    attitude: bool = False
+
+
+TRACKS: dict[str, Track] = {
+    "hover": Track("hover", "quad_env/Hover-v0", {}, 0.0),
+    "helix": Track("helix", "quad_env/Helix-v0", {}, 10.0),
+    "figure8": Track("figure8", "quad_env/Figure8-v0", {}, 10.0),
+    "flip": Track("flip", "quad_env/Flip-v0", {}, 0.0, attitude=True),
+}
+
+#: Evaluation conditions: nominal parameters, the paper's uncertainties (the mass and inertia
+#: jumps; on the figure-8 also the IMU and a 20 ms motor lag, i.e. ``figure8-uncertain``), and
+#: randomized mass and inertia (one draw per seed).
+CONDITIONS = ("nominal", "uncertain", "randomized")
+
+#: ``randomize`` of the "randomized" condition: mass and inertia drawn from the training ranges
+#: (``Randomization`` defaults: mass x0.8-1.5, inertia x0.7-60), nothing else (no motor-constant
+#: change, no mid-flight events, no initial-state offsets; the motor lag is fixed at 1 ms, the
+#: physics step, the shortest the env's randomization accepts: practically no lag).
+RANDOMIZED_MASS_INERTIA = {
+    "motor_constant": (1.0, 1.0),
+    "motor_time_constant": (0.001, 0.001),
+    "event_probability": 0.0,
+    "position_offset": 0.0,
+    "velocity_offset": 0.0,
+    "attitude_offset": 0.0,
+    "body_rate_offset": 0.0,
+}
+
+
+def track_kwargs(name: str, condition: str = "nominal") -> dict:
+    """Keyword arguments of ``gym.make(TRACKS[name].env_id, **kwargs)`` for a condition."""
+    t = TRACKS[name]
+    kw = dict(t.kwargs)
+    if condition == "nominal":
+        return kw
+    if condition == "uncertain":
+        if name == "figure8":
+            kw["scenario"] = "figure8-uncertain"
+        elif name == "flip":
+            raise ValueError("the flip has no uncertainty variant in the paper")
+        else:
+            kw["uncertainty"] = "mJ"
+        return kw
+    if condition == "randomized":
+        kw["randomize"] = dict(RANDOMIZED_MASS_INERTIA)
+        return kw
+    raise ValueError(f"unknown condition {condition!r}; known: {', '.join(CONDITIONS)}")
+
+
+def track(spec: str) -> tuple[str, str, dict, float]:
+    """Parse ``"figure8-uncertain"`` / ``"helix"`` / ``"hover-randomized"`` into
+    ``(label, env_id, kwargs, t_start)``."""
+    name, _, cond = spec.partition("-")
+    if name not in TRACKS:
+        raise ValueError(f"unknown track {spec!r}; tracks: {', '.join(TRACKS)}")
+    cond = cond or "nominal"
+    t = TRACKS[name]
+    return spec, t.env_id, track_kwargs(name, cond), t.t_start
+
+
+class EpisodeMetrics:
+    """Accumulates, per vehicle, the tracking metrics of one episode from step infos:
+    position MSE per axis over ``t >= t_start``, final position error norm, crash flag
+    (terminated, not truncated) and control effort (time-mean collective thrust, N, and RMS body
+    torque, N m, from ``info["applied_wrench"]``)."""
+
+    def __init__(self, n: int, t_start: float = 0.0) -> None:
+        self.n = n
+        self.t_start = t_start
+        self.sq = np.zeros((n, 3))
+        self.count = np.zeros(n)
+        self.final = np.full(n, np.nan)
+        self.crashed = np.zeros(n, dtype=bool)
+        self.done = np.zeros(n, dtype=bool)
+        self.thrust = np.zeros(n)
+        self.torque_sq = np.zeros(n)
+        self.steps = np.zeros(n)
+
+    def add(self, i: int, info: dict, terminated: bool = False, truncated: bool = False) -> None:
+        if self.done[i]:
+            return
+        e = np.asarray(info["position_error"], dtype=np.float64).reshape(3)
+        t = float(info.get("time", np.inf))
+        if t >= self.t_start - 1e-9:
+            self.sq[i] += e * e
+            self.count[i] += 1
+        w = info.get("applied_wrench")
+        if w is not None:
+            w = np.asarray(w, dtype=np.float64).reshape(4)
+            self.thrust[i] += w[0]
+            self.torque_sq[i] += float(w[1:] @ w[1:])
+            self.steps[i] += 1
+        if terminated or truncated:
+            self.done[i] = True
+            self.final[i] = float(np.linalg.norm(e))
+            self.crashed[i] = bool(terminated)
+
+    def add_batch(self, info: dict, terminated, truncated, active=None) -> None:
+        """Vector form of ``add``: ``info`` in Gymnasium's vector layout (arrays with a leading
+        N axis), ``active`` the rows still in their first episode (default: not done)."""
+        act = ~self.done if active is None else (np.asarray(active, dtype=bool) & ~self.done)
+        e = np.asarray(info["position_error"], dtype=np.float64).reshape(self.n, 3)
+        t = np.asarray(info.get("time", np.full(self.n, np.inf)), dtype=np.float64).reshape(self.n)
+        sel = act & (t >= self.t_start - 1e-9)
+        self.sq[sel] += e[sel] ** 2
+        self.count[sel] += 1
+        w = info.get("applied_wrench")
+        if w is not None:
+            w = np.asarray(w, dtype=np.float64).reshape(self.n, 4)
+            self.thrust[act] += w[act, 0]
+            self.torque_sq[act] += np.sum(w[act, 1:] ** 2, axis=1)
+            self.steps[act] += 1
+        term = np.asarray(terminated, dtype=bool) & act
+        end = (term | np.asarray(truncated, dtype=bool)) & act
+        self.final[end] = np.linalg.norm(e[end], axis=1)
+        self.crashed[term] = True
+        self.done |= end
+
+    def result(self) -> dict:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mse = self.sq / self.count[:, None]
+            steps = np.maximum(self.steps, 1)
+            return {
+                "mse": mse,  # (n, 3)
+                "final_error": self.final.copy(),
+                "crashed": self.crashed.copy(),
+                "effort_thrust": self.thrust / steps,
+                "effort_torque": np.sqrt(self.torque_sq / steps),
+            }
