@@ -34,7 +34,12 @@ Equations (``../shared/equations.md``; NED inertial frame, FRD body frame, thrus
   obeying the ideal linear error dynamics), i.e. from the reference's jerk and snap plus the
   error terms.
 * Attitude-only mode (``inputs[IN_MODE] > 0.5``): ``R_d, w_d, w_d_dot`` from the reference,
-  thrust ``attitude_thrust_scale * m_hat g`` (``m_nom g`` for [16]), mass law frozen.
+  thrust ``attitude_thrust_scale * m_hat g`` (``m_nom g`` for [16]), mass law frozen, inertia
+  law frozen unless ``G_ADAPT_ATT`` (``adapt_inertia_in_attitude_mode``). Why freeze it: the flip's ``w_d`` steps from 0 to 4 pi rad/s, outside
+  Assumption 1 (a C^3 reference), and with adaptation on the step drove ``J_hat`` to 45x the
+  true inertia within 0.1 s and the roll torque into sign-alternating chatter at 22x the rotors'
+  capacity (measured with ``policies.simulate.fly("flip")``); frozen, the roll/yaw torque stays
+  zero through the turn and the rotors saturate in 7 % of the segment instead of 88 %.
 * Attitude loop, adaptive and logmap (section 6)::
 
       R_e = R^T R_d,  r = log(R_e),  w_db = R_e w_d,  wd_db = R_e w_d_dot,  w_err = w_db - w
@@ -172,7 +177,8 @@ G_WDD_CAP = 107
 G_ANALYTIC = 108
 G_ATT_THRUST = 109
 G_SING = 110
-G_DIM = 111
+G_ADAPT_ATT = 111  # 1.0: keep the inertia laws running in attitude-only mode
+G_DIM = 112
 
 # Below this many vehicles the thread pool costs more than it saves.
 PARALLEL_MIN_VEHICLES = 256
@@ -656,7 +662,7 @@ def control_one(inp, st, g, dt, out, nst, V, M):
         _mv(g, G_KW, werr, t3)
         for i in range(3):
             tau[i] = ff[i] + wxJw[i] + fb[i] + t3[i]
-        if law == LAW_ADAPTIVE and g[G_GJ] != 0.0:
+        if law == LAW_ADAPTIVE and g[G_GJ] != 0.0 and (not att_mode or g[G_ADAPT_ATT] > 0.5):
             e = V[31]
             c = g[G_C]
             for i in range(3):
@@ -696,7 +702,7 @@ def control_one(inp, st, g, dt, out, nst, V, M):
         _mv(g, G_KW, werr, t3)
         for i in range(3):
             tau[i] = -fb[i] + t3[i] + ff[i] + wxJw[i]
-        if law == LAW_LEE_ADAPTIVE and g[G_GJ] != 0.0:
+        if law == LAW_LEE_ADAPTIVE and g[G_GJ] != 0.0 and (not att_mode or g[G_ADAPT_ATT] > 0.5):
             # u = e_W + c e_R; theta_dot = gamma (Y(a)^T u + Y(w)^T (w x u)), a = w x w_db - wd_db
             u = V[11]
             c = g[G_C]

@@ -265,6 +265,9 @@ class GeometricGains:
             ``m_hat g``.
         singular_threshold: below this ``|y_c x z_B_des|`` the sign of ``x_B_des`` is chosen on
             the side of the current body x axis.
+        adapt_inertia_in_attitude_mode: keep the inertia law running in attitude-only segments
+            (default False: the flip's step in ``w_d`` lies outside Assumption 1 and drives
+            ``J_hat`` away; see ``policies.core``). The attitude-loop Lyapunov tests set it.
     """
 
     nominal_mass: float
@@ -285,6 +288,7 @@ class GeometricGains:
     max_w_d_dot: float = 30.0
     attitude_thrust_scale: float = 1.0
     singular_threshold: float = 0.1
+    adapt_inertia_in_attitude_mode: bool = False
     name: str = "custom"
 
     def __post_init__(self) -> None:
@@ -453,6 +457,7 @@ class GeometricGains:
         g[core.G_TAU_WD] = self.acc_filter_tau
         g[core.G_WDD_CAP] = self.max_w_d_dot
         g[core.G_ANALYTIC] = 1.0 if self.rate_source == "analytic" else 0.0
+        g[core.G_ADAPT_ATT] = 1.0 if self.adapt_inertia_in_attitude_mode else 0.0
         g[core.G_ATT_THRUST] = self.attitude_thrust_scale
         g[core.G_SING] = self.singular_threshold
         return g

@@ -40,7 +40,7 @@ import numpy as np
 
 from quad_env import rng
 from quad_env.rng import STREAM_IMU, STREAM_POSE
-from quad_env.so3 import exp_into
+from quad_env.so3 import exp_into, orthonormalize_into
 
 __all__ = [
     "STANDARD_GRAVITY",
@@ -62,6 +62,9 @@ __all__ = [
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 _PJIT = dict(cache=True, nogil=True, error_model="numpy", parallel=True)
+# Below this many vehicles the OpenMP thread pool costs more than it saves (and it degrades
+# badly when another process holds a core): small batches run serial twins of the kernels.
+PARALLEL_MIN_VEHICLES = 256
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, the "g" of sensor data sheets (ranges quoted in g)
 
@@ -171,6 +174,17 @@ def imu_measure_batch(
 
 
 @nb.njit(**_JIT)
+def _imu_measure_serial(
+    specific_force, body_rates, prm, walk, seeds, episodes, steps, accel_out, gyro_out
+):
+    for i in range(specific_force.shape[0]):
+        imu_measure_into(
+            specific_force[i], body_rates[i], prm[i], walk[i],
+            seeds[i], episodes[i], steps[i], accel_out[i], gyro_out[i],
+        )
+
+
+@nb.njit(**_JIT)
 def pose_measure_into(
     position, velocity, rotation, prm, seed, episode, step, p_out, v_out, R_out
 ):
@@ -240,21 +254,14 @@ def pose_measure_batch(
 
 
 @nb.njit(**_JIT)
-def _orthonormalize_inplace(R):
-    """One Newton step of the polar decomposition, ``R <- R (3 I - R^T R) / 2``, no allocation."""
-    s00 = 1.5 - 0.5 * (R[0, 0] * R[0, 0] + R[1, 0] * R[1, 0] + R[2, 0] * R[2, 0])
-    s11 = 1.5 - 0.5 * (R[0, 1] * R[0, 1] + R[1, 1] * R[1, 1] + R[2, 1] * R[2, 1])
-    s22 = 1.5 - 0.5 * (R[0, 2] * R[0, 2] + R[1, 2] * R[1, 2] + R[2, 2] * R[2, 2])
-    s01 = -0.5 * (R[0, 0] * R[0, 1] + R[1, 0] * R[1, 1] + R[2, 0] * R[2, 1])
-    s02 = -0.5 * (R[0, 0] * R[0, 2] + R[1, 0] * R[1, 2] + R[2, 0] * R[2, 2])
-    s12 = -0.5 * (R[0, 1] * R[0, 2] + R[1, 1] * R[1, 2] + R[2, 1] * R[2, 2])
-    for i in range(3):
-        r0 = R[i, 0]
-        r1 = R[i, 1]
-        r2 = R[i, 2]
-        R[i, 0] = r0 * s00 + r1 * s01 + r2 * s02
-        R[i, 1] = r0 * s01 + r1 * s11 + r2 * s12
-        R[i, 2] = r0 * s02 + r1 * s12 + r2 * s22
+def _pose_measure_serial(
+    position, velocity, rotation, prm, seeds, episodes, steps, p_out, v_out, R_out
+):
+    for i in range(position.shape[0]):
+        pose_measure_into(
+            position[i], velocity[i], rotation[i], prm[i],
+            seeds[i], episodes[i], steps[i], p_out[i], v_out[i], R_out[i],
+        )
 
 
 @nb.njit(**_JIT)
@@ -376,7 +383,7 @@ def cf_update_into(R_hat, b_hat, gyro, accel, heading, use_heading, propagate, p
             c2 += kh * h2
     if c0 != 0.0 or c1 != 0.0 or c2 != 0.0:
         _rotate_right_inplace(R_hat, c0 * dt, c1 * dt, c2 * dt, work)
-    _orthonormalize_inplace(R_hat)
+    orthonormalize_into(R_hat)
     if ki != 0.0:
         b_hat[0] -= ki * e0 * dt
         b_hat[1] -= ki * e1 * dt
@@ -398,6 +405,17 @@ def cf_update_batch(R_hat, b_hat, gyro, accel, heading, use_heading, fresh, prm,
     prm (CF_NPARAM,), work (N,3,3) scratch, weight_out (N,) written with the accelerometer
     weights."""
     for i in nb.prange(R_hat.shape[0]):
+        weight_out[i] = cf_update_into(
+            R_hat[i], b_hat[i], gyro[i], accel[i], heading[i], use_heading, not fresh[i], prm,
+            work[i],
+        )
+        fresh[i] = False
+
+
+@nb.njit(**_JIT)
+def _cf_update_serial(R_hat, b_hat, gyro, accel, heading, use_heading, fresh, prm, work,
+                      weight_out):
+    for i in range(R_hat.shape[0]):
         weight_out[i] = cf_update_into(
             R_hat[i], b_hat[i], gyro[i], accel[i], heading[i], use_heading, not fresh[i], prm,
             work[i],
@@ -693,7 +711,8 @@ class Imu:
                 if (not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.shape != (n, 3)
                         or not a.flags.c_contiguous):
                     raise ValueError(f"{name} must be a C-contiguous float64 ({n}, 3) array")
-        imu_measure_batch(
+        kernel = imu_measure_batch if n >= PARALLEL_MIN_VEHICLES else _imu_measure_serial
+        kernel(
             sf, w, self.params, self.walk_state,
             _u64("seeds", seeds, n), _u64("episodes", episodes, n), _u64("steps", steps, n),
             accel, gyro,
@@ -727,7 +746,8 @@ class PoseSensor:
         p_out = np.empty((n, 3))
         v_out = np.empty((n, 3))
         R_out = np.empty((n, 3, 3))
-        pose_measure_batch(
+        kernel = pose_measure_batch if n >= PARALLEL_MIN_VEHICLES else _pose_measure_serial
+        kernel(
             p, v, R, self.params,
             _u64("seeds", seeds, n), _u64("episodes", episodes, n), _u64("steps", steps, n),
             p_out, v_out, R_out,
@@ -847,6 +867,7 @@ class ComplementaryFilter:
             h, use = self._no_heading, False
         else:
             h, use = _f64("heading_rotation", heading_rotation, (n, 3, 3)), True
-        cf_update_batch(self.rotation, self.gyro_bias, g, a, h, use, self.fresh, self.params,
-                        self._work, self.accel_weight)
+        kernel = cf_update_batch if n >= PARALLEL_MIN_VEHICLES else _cf_update_serial
+        kernel(self.rotation, self.gyro_bias, g, a, h, use, self.fresh, self.params,
+               self._work, self.accel_weight)
         return self.rotation

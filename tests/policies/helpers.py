@@ -127,8 +127,10 @@ def mambo_with(inertia=None, mass=None) -> QuadrotorParams:
 
 
 def exact_gains(J, m=0.063, **kw) -> GeometricGains:
-    """Gains whose nominal model is the true one (``J``, ``m``), analytic rates."""
+    """Gains whose nominal model is the true one (``J``, ``m``), analytic rates, and the inertia
+    law running in attitude-only mode (the attitude-loop Lyapunov tests fly that mode)."""
     base = GeometricGains.mambo()
+    kw.setdefault("adapt_inertia_in_attitude_mode", True)
     return base.replace(nominal_inertia=J, nominal_mass=m, rate_source="analytic", **kw)
 
 

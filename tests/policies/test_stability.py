@@ -102,7 +102,8 @@ def test_v3_nonincreasing_with_mass_adaptation(kind):
 
 # ---- Lyapunov: V5 (inertia adaptation on, 51x inertia) -------------------------------------
 def _v5_run(sign: float):
-    g = GeometricGains.mambo(rate_source="analytic")
+    # the attitude loop alone runs in attitude-only mode: keep its inertia law on there
+    g = GeometricGains.mambo(rate_source="analytic", adapt_inertia_in_attitude_mode=True)
     assert g.c < g.c_bound(PAPER_INERTIA_JUMP)
     G = g.pack(core.LAW_ADAPTIVE)
     G[core.G_GJ] *= sign
@@ -148,3 +149,17 @@ def test_hover_recovery(controller):
     after = res["t"] >= 5.0
     assert not res["diverged"].any()
     assert err[after].max() < 0.05, f"worst error after 5 s: {err[after].max():.3f} m"
+
+
+def test_flip_freezes_the_inertia_estimate_by_default():
+    """The flip's w_d step lies outside Assumption 1: the inertia law is frozen in the
+    attitude-only segment, so J_hat leaves the segment as it entered it and the roll torque
+    (about the axes the flip does not turn) stays zero."""
+    from policies.simulate import fly
+
+    r = fly("flip", "adaptive", duration=16.0)
+    seg = (r["t"] >= 15.0) & (r["t"] < 15.5)
+    J = r["J_hat"][:, 0]
+    first, last = np.flatnonzero(seg)[[0, -1]]
+    assert np.array_equal(J[first], J[last])
+    assert np.abs(r["torque_cmd"][seg, 0][:, [0, 2]]).max() < 1e-12

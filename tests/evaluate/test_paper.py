@@ -1,0 +1,177 @@
+"""``python -m evaluate paper --quick``: the paper's qualitative claims, the outputs, determinism,
+resuming from the cache and interruption.
+
+One quick run (with figures) is shared by the module (``quick`` fixture); the determinism test
+adds a second, fresh quick run without figures and without the cache.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+
+import pytest
+
+from evaluate import paper
+
+CLAIMS = ("nominal_within_3x", "logmap_unstable_J", "logmap_m_altitude", "ours_mJ_best",
+          "m_hat_converges")
+FIGURES = ("fig2_jl_inv_bounds.png", "fig3_flip.png", "fig4_helix.png", "fig5_figure8.png")
+
+
+def _silent(msg: str) -> None:
+    pass
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("paper_quick")
+    res = paper.run_paper(out, seed=0, quick=True, log=_silent)
+    return out, res
+
+
+# ---- the paper's claims (never weaken these: if one fails, the table says so) --------------
+@pytest.mark.parametrize("claim_id", CLAIMS)
+def test_claim(quick, claim_id):
+    _, res = quick
+    claims = {c["id"]: c for c in res["claims"]}
+    assert set(claims) == set(CLAIMS)
+    c = claims[claim_id]
+    assert c["passed"], f"claim not reproduced: {c['claim']} ({c['criterion']}): {c['measured']}"
+
+
+def test_claims_are_reported_in_the_table(quick):
+    out, res = quick
+    md = (out / "table2.md").read_text()
+    assert "## Claims" in md
+    for c in res["claims"]:
+        assert c["claim"] in md
+        assert c["measured"] in md
+    assert md.count("**PASS**") + md.count("**FAIL**") == len(CLAIMS)
+
+
+# ---- outputs ---------------------------------------------------------------------------------
+def test_outputs_exist_and_nothing_half_written(quick):
+    out, _ = quick
+    for name in ("table2.md", "table2.csv", "results.json", *FIGURES):
+        assert (out / name).is_file(), name
+    for name in FIGURES:
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000, name
+    leftovers = [p.name for p in out.rglob("*") if p.name.endswith(".tmp")]
+    assert leftovers == []
+
+
+def test_table2_markdown(quick):
+    out, res = quick
+    md = (out / "table2.md").read_text()
+    # the averaging window is stated
+    assert "Averaging window: the tracking phase t >= 10 s" in md
+    assert "QUICK RUN" in md
+    # the paper's seven rows with the paper's numbers, then the extra rows
+    for c, u, x, y, z in paper.PAPER_TABLE2:
+        assert f"| {x:.4f} | {y:.4f} | {z:.4f} |" in md
+    assert md.count("| paper row |") == 7
+    assert md.count("| extra |") == 16 - 7
+    # [22] under J diverges; the mark gives the time
+    row = next(r for r in res["table2"] if (r["controller"], r["condition"]) == ("logmap", "J"))
+    assert row["diverged_fraction"] == 1.0
+    assert f"diverged at t={row['diverged_time']:.2f} s" in md
+    assert all(math.isfinite(x) for x in row["mse_before_divergence"])
+
+
+def test_table2_csv(quick):
+    out, res = quick
+    rows = list(csv.DictReader(io.StringIO((out / "table2.csv").read_text())))
+    helix = [r for r in rows if r["group"] == "helix"]
+    fig8 = [r for r in rows if r["group"] == "figure8"]
+    assert len(helix) == 16 and len(fig8) == 12
+    assert {(r["controller"], r["condition"]) for r in helix} == {
+        (c, u) for c in paper.CONTROLLERS for u in paper.UNCERTAINTIES}
+    assert sum(r["kind"] == "paper" for r in helix) == 7
+    r = next(r for r in helix if (r["controller"], r["condition"]) == ("adaptive", "mJ"))
+    assert float(r["paper_z"]) == pytest.approx(0.0237)
+    assert float(r["window_start_s"]) == 10.0 and float(r["window_end_s"]) == 40.0
+
+
+def test_results_json(quick):
+    out, res = quick
+    data = json.loads((out / "results.json").read_text())  # strict JSON values
+    assert data["config"]["seed"] == 0 and data["config"]["quick"] is True
+    assert "revision" in data["git"]
+    for pkg in ("numpy", "numba", "gymnasium"):
+        assert data["versions"][pkg]
+    assert len(data["runs"]) == len(paper.plan(quick=True))
+    assert len(data["claims"]) == len(CLAIMS)
+    assert data["wall_time_s"] > 0
+    assert sorted(data["figures"]) == sorted(FIGURES)
+
+
+def test_fig2_bounds(quick):
+    _, res = quick
+    f2 = res["fig2"]
+    assert f2["rho_m"] == pytest.approx(math.sqrt(3.0), abs=1e-9)
+    assert f2["rho_M"] == pytest.approx(math.sqrt(1.0 + math.pi**2 / 2.0), abs=1e-6)
+    assert f2["rho_m"] > 0 and f2["axis_spread"] < 1e-9
+    assert f2["spectral_sup"] == pytest.approx(math.pi / 2.0, abs=1e-6)
+
+
+def test_flip_turns_once(quick):
+    _, res = quick
+    flip = res["flip"]
+    assert flip["pitch_sweep_deg"] > 330.0
+    assert abs(flip["body_y_turn_deg"] - 360.0) < 20.0
+    assert flip["final_distance"] < 0.2
+
+
+# ---- determinism, cache, interruption --------------------------------------------------------
+def test_same_seed_gives_identical_csv(quick, tmp_path):
+    out, _ = quick
+    paper.run_paper(tmp_path, seed=0, quick=True, figures=False, use_cache=False, log=_silent)
+    assert (tmp_path / "table2.csv").read_bytes() == (out / "table2.csv").read_bytes()
+    assert not (tmp_path / ".cache").exists()
+
+
+def test_rerun_reuses_the_cache(quick):
+    out, _ = quick
+    before = (out / "table2.csv").read_bytes()
+    res = paper.run_paper(out, seed=0, quick=True, figures=False, log=_silent)
+    assert all(r["cached"] for r in res["runs"].values())
+    assert (out / "table2.csv").read_bytes() == before
+
+
+def test_interrupt_leaves_no_partial_file_and_resumes(tmp_path, monkeypatch):
+    real = paper.execute
+    calls = []
+
+    def interrupted(spec, seed):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(spec.name)
+        return real(spec, seed)
+
+    monkeypatch.setattr(paper, "execute", interrupted)
+    args = paper.argparse.Namespace(out=str(tmp_path), seed=0, quick=True, no_cache=False,
+                                    no_figures=True)
+    assert paper.main_from_args(args) == 130
+    files = sorted(p.name for p in tmp_path.rglob("*") if p.is_file())
+    assert len(files) == 2 and all(f.endswith(".npz") for f in files)  # two finished runs
+    assert not (tmp_path / "table2.csv").exists()
+    # the finished runs are found again
+    specs = paper.plan(quick=True)[:2]
+    fp = paper.code_fingerprint()
+    for spec in specs:
+        assert (tmp_path / ".cache" / f"{paper.run_key(spec, 0, fp)}.npz").is_file()
+
+
+def test_command_line_has_the_paper_subcommand(capsys):
+    from evaluate.__main__ import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["paper", "--help"])
+    assert e.value.code == 0
+    text = capsys.readouterr().out
+    for flag in ("--out", "--seed", "--quick"):
+        assert flag in text
