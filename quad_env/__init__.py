@@ -2,5 +2,27 @@
 
 from quad_env.params import QuadrotorParams
 
-__all__ = ["QuadrotorParams"]
+__all__ = [
+    "QuadrotorParams",
+    "QuadrotorEnv",
+    "QuadrotorVectorEnv",
+    "Randomization",
+    "TrackOptions",
+    "OBS_LAYOUT",
+]
 __version__ = "0.1.0"
+
+# ---- environments: registered here, built lazily (no compiled code, torch or SB3 at import) ----
+from quad_env.envs.registration import register_envs as _register_envs  # noqa: E402
+
+_register_envs()
+
+_LAZY = {"QuadrotorEnv", "QuadrotorVectorEnv", "Randomization", "TrackOptions", "OBS_LAYOUT"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        from quad_env import envs
+
+        return getattr(envs, name)
+    raise AttributeError(f"module 'quad_env' has no attribute {name!r}")

@@ -1,0 +1,821 @@
+"""The batched core shared by ``QuadrotorEnv`` (N = 1) and ``QuadrotorVectorEnv`` (any N).
+
+``EnvConfig`` turns the environments' keyword arguments and the scenario into the packed
+settings of the compiled kernels (``task.py``); ``BatchCore`` owns the per-vehicle arrays and
+runs one compiled call per ``reset``/``step``; the ``*_info`` helpers turn the kernel's output
+rows into the ``info`` dictionaries.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from quad_env import rng, scenarios, trajectories
+from quad_env.dynamics import pack_params
+from quad_env.envs import task as T
+from quad_env.envs.registration import RANDOM_TRACK_SCENARIO, ensure_random_track_scenario
+from quad_env.params import QuadrotorParams
+from quad_env.scenarios import ParamEvent, Scenario
+from quad_env.sensors import CF_NPARAM, ImuConfig
+
+__all__ = [
+    "Randomization",
+    "TrackOptions",
+    "EnvConfig",
+    "BatchCore",
+    "DEFAULT_REWARD_WEIGHTS",
+    "RANDOM_TRACK_SCENARIO",
+]
+
+DEFAULT_REWARD_WEIGHTS = {
+    "alive": 1.0,
+    "position": 1.0,
+    "velocity": 0.1,
+    "attitude": 0.5,
+    "smoothness": 0.05,
+    "termination": 100.0,
+}
+
+
+def _range(name: str, value, *, positive: bool = False, lo_bound: float = 0.0) -> tuple:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a (low, high) pair, got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if lo > hi:
+        raise ValueError(f"{name}: low {lo} exceeds high {hi}")
+    if positive and lo <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if lo < lo_bound:
+        raise ValueError(f"{name} must be >= {lo_bound}, got {value!r}")
+    return (lo, hi)
+
+
+def _num(name: str, value, *, lo: float | None = None, hi: float | None = None,
+         positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and v <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if lo is not None and v < lo:
+        raise ValueError(f"{name} must be >= {lo}, got {value!r}")
+    if hi is not None and v > hi:
+        raise ValueError(f"{name} must be <= {hi}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Per-episode domain randomization (all draws counter-based, see ``quad_env.rng``).
+
+    Scales are relative to the scenario's airframe at t = 0 (the nominal one, which also
+    scales the actions). Defaults are the training distribution of ``RandomTrack-v0``.
+
+    Attributes:
+        mass: range of the mass scale (uniform). The drawn mass is capped so that the
+            thrust-to-weight ratio stays at least ``min_thrust_to_weight``.
+        inertia: range of the inertia scale: a log-uniform common factor times a per-axis
+            factor ``1 +- inertia_spread``, each axis clipped to the range; the result is
+            diagonal (scales of the airframe's diagonal) and physically valid (each principal
+            moment at most the sum of the other two).
+        inertia_spread: per-axis relative jitter, in [0, 1).
+        motor_constant: range of the scale of the rotor constants ``k_f`` and ``k_tau``
+            (scaled together, so the allocation matrix is unchanged).
+        motor_time_constant: range of the motor lag (s), uniform; it must not reach below the
+            physics step (the plant's RK4 integrates the lag explicitly and diverges for lags
+            much shorter than its step), checked by the environment.
+        min_thrust_to_weight: lower bound kept by the mass cap, > 1.
+        event_probability: share of episodes with a mid-flight parameter change.
+        event_time: range of its time (s).
+        event_jump_probability: share of those changes that are jumps (the rest are ramps).
+        ramp_duration: range of a ramp's duration (s).
+        position_offset, velocity_offset, attitude_offset, body_rate_offset: half-widths of
+            uniform perturbations of the initial state per axis (m, m/s, rad of a rotation
+            vector applied on the left, rad/s).
+
+    A mid-flight change draws a new mass and inertia from the same ranges.
+    """
+
+    mass: tuple = (0.8, 1.5)
+    inertia: tuple = (0.7, 60.0)
+    inertia_spread: float = 0.15
+    motor_constant: tuple = (0.95, 1.05)
+    motor_time_constant: tuple = (0.005, 0.04)
+    min_thrust_to_weight: float = 1.4
+    event_probability: float = 0.5
+    event_time: tuple = (2.0, 16.0)
+    event_jump_probability: float = 0.5
+    ramp_duration: tuple = (0.5, 3.0)
+    position_offset: float = 0.2
+    velocity_offset: float = 0.2
+    attitude_offset: float = 0.1
+    body_rate_offset: float = 0.2
+
+    def __post_init__(self) -> None:
+        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
+        s("mass", _range("mass", self.mass, positive=True))
+        s("inertia", _range("inertia", self.inertia, positive=True))
+        s("inertia_spread", _num("inertia_spread", self.inertia_spread, lo=0.0, hi=0.999))
+        s("motor_constant", _range("motor_constant", self.motor_constant, positive=True))
+        s("motor_time_constant", _range("motor_time_constant", self.motor_time_constant))
+        s("min_thrust_to_weight", _num("min_thrust_to_weight", self.min_thrust_to_weight))
+        if self.min_thrust_to_weight <= 1.0:
+            raise ValueError(f"min_thrust_to_weight must be > 1 (the vehicle must be able to "
+                             f"hover), got {self.min_thrust_to_weight}")
+        s("event_probability", _num("event_probability", self.event_probability, lo=0.0, hi=1.0))
+        s("event_time", _range("event_time", self.event_time))
+        s("event_jump_probability",
+          _num("event_jump_probability", self.event_jump_probability, lo=0.0, hi=1.0))
+        s("ramp_duration", _range("ramp_duration", self.ramp_duration))
+        for name in ("position_offset", "velocity_offset", "attitude_offset", "body_rate_offset"):
+            s(name, _num(name, getattr(self, name), lo=0.0))
+
+    def check_airframe(self, p: QuadrotorParams) -> None:
+        """ValueError when the ranges are impossible for airframe ``p``: no drawable mass keeps
+        the thrust-to-weight ratio at ``min_thrust_to_weight``."""
+        tw = p.max_thrust * self.motor_constant[0] / (p.mass * self.mass[0] * p.gravity)
+        if tw < self.min_thrust_to_weight:
+            raise ValueError(
+                f"impossible randomization: at the lowest mass scale {self.mass[0]} and motor "
+                f"constant scale {self.motor_constant[0]} the thrust-to-weight ratio is "
+                f"{tw:.3f} < min_thrust_to_weight {self.min_thrust_to_weight}")
+
+    @classmethod
+    def from_any(cls, value) -> "Randomization | None":
+        """``None``/``False`` -> None, ``True`` -> defaults, a mapping -> overrides of the
+        defaults, a ``Randomization`` -> itself."""
+        if value is None or value is False:
+            return None
+        if value is True:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, Mapping):
+            names = {f.name for f in dataclasses.fields(cls)}
+            bad = sorted(set(value) - names)
+            if bad:
+                raise ValueError(f"unknown randomization keys {bad}; known: {sorted(names)}")
+            return cls(**value)
+        raise ValueError(f"randomize must be a bool, a dict or a Randomization, got {value!r}")
+
+
+@dataclass(frozen=True)
+class TrackOptions:
+    """Random smooth tracks (``quad_env.trajectories.RandomSmooth.sample``), one per episode.
+
+    Attributes: ``v_max`` (m/s), ``a_max`` (m/s^2), ``start_position`` (m, NED), ``yaw0`` (rad),
+    ``start_time`` (s, the track holds its start point until then), ``extent`` (m per axis),
+    ``omega_min``/``omega_max`` (rad/s), ``yaw_max`` (rad), ``yaw_rate_max`` (rad/s),
+    ``intensity_min`` in [0, 1]. See ``RandomSmooth.sample``.
+    """
+
+    v_max: float = 2.0
+    a_max: float = 3.0
+    start_position: tuple = (0.0, 0.0, -4.0)
+    yaw0: float = 0.0
+    start_time: float = 1.0
+    extent: tuple = trajectories.DEFAULT_EXTENT
+    omega_min: float = trajectories.DEFAULT_OMEGA_MIN
+    omega_max: float = trajectories.DEFAULT_OMEGA_MAX
+    yaw_max: float = trajectories.DEFAULT_YAW_MAX
+    yaw_rate_max: float = trajectories.DEFAULT_YAW_RATE_MAX
+    intensity_min: float = trajectories.DEFAULT_INTENSITY_MIN
+
+    def __post_init__(self) -> None:
+        # RandomSmooth.sample validates everything; draw one to check
+        self.sample(0, 0)
+
+    def sample(self, seed: int, episode: int) -> trajectories.RandomSmooth:
+        """The track the environment flies for ``(seed, episode)``."""
+        return trajectories.RandomSmooth.sample(
+            seed, episode, self.v_max, self.a_max, self.start_position, yaw0=self.yaw0,
+            start_time=self.start_time, extent=self.extent, omega_min=self.omega_min,
+            omega_max=self.omega_max, yaw_max=self.yaw_max, yaw_rate_max=self.yaw_rate_max,
+            intensity_min=self.intensity_min)
+
+    @classmethod
+    def from_any(cls, value) -> "TrackOptions":
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        if isinstance(value, Mapping):
+            names = {f.name for f in dataclasses.fields(cls)}
+            bad = sorted(set(value) - names)
+            if bad:
+                raise ValueError(f"unknown track option keys {bad}; known: {sorted(names)}")
+            return cls(**value)
+        raise ValueError(f"track_options must be a dict or TrackOptions, got {value!r}")
+
+
+ensure_random_track_scenario()
+
+
+def _pack_event(ev: ParamEvent, row: np.ndarray) -> None:
+    row[:] = np.nan
+    row[T.EV_TIME] = ev.time
+    row[T.EV_RAMP] = ev.ramp_duration
+    if ev.mass is not None:
+        row[T.EV_MASS] = ev.mass
+    if ev.inertia is not None:
+        row[T.EV_J:T.EV_J + 9] = np.asarray(ev.inertia, dtype=np.float64).ravel()
+    if ev.k_f is not None:
+        row[T.EV_KF] = ev.k_f
+    if ev.k_tau is not None:
+        row[T.EV_KTAU] = ev.k_tau
+    if ev.motor_time_constant is not None:
+        row[T.EV_TAU] = ev.motor_time_constant
+
+
+class EnvConfig:
+    """Validated settings of an environment (from its keyword arguments and scenario).
+
+    See ``QuadrotorEnv`` for the meaning of each argument. Attributes of interest:
+    ``scenario`` (the resolved ``Scenario``, events included), ``trajectory`` (None for random
+    tracks), ``track`` (``TrackOptions`` or None), ``randomization``, ``imu`` (``ImuConfig`` or
+    None), ``estimator``, ``action_type``, ``ctrl_dt``, ``substeps``, ``nominal_params``,
+    ``reward_weights``, ``duration``, ``default_max_episode_steps``, ``obs_low``/``obs_high``.
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "hover",
+        *,
+        trajectory=None,
+        uncertainty: str | None = None,
+        imu=None,
+        estimator: str | None = None,
+        action_type: str = "thrust_torque",
+        randomize=None,
+        motor_lag: float | None = None,
+        ctrl_freq: float = 200.0,
+        sim_freq: float = 1000.0,
+        reward_weights: Mapping[str, float] | None = None,
+        params: QuadrotorParams | None = None,
+        max_position_error: float = 10.0,
+        max_velocity_error: float = 20.0,
+        max_body_rate: float = 35.0,
+        ground_altitude: float | None = 0.0,
+        ctbr_max_rates=(15.0, 15.0, 5.0),
+        ctbr_gains=(20.0, 20.0, 10.0),
+        track_options=None,
+    ) -> None:
+        # ---- scenario ----
+        if isinstance(scenario, Scenario):
+            sc = scenario
+        elif isinstance(scenario, str):
+            try:
+                sc = scenarios.get(scenario)
+            except KeyError as exc:
+                raise ValueError(str(exc.args[0]) if exc.args else str(exc)) from None
+        else:
+            raise ValueError(f"scenario must be a scenario name or a Scenario, got {scenario!r}")
+        if uncertainty is not None:
+            if uncertainty not in scenarios.UNCERTAINTY_KINDS:
+                raise ValueError(f"unknown uncertainty {uncertainty!r}; valid: "
+                                 f"{', '.join(scenarios.UNCERTAINTY_KINDS)}")
+            sc = sc.with_uncertainty(uncertainty)
+        if params is not None:
+            if not isinstance(params, QuadrotorParams):
+                raise ValueError(f"params must be a QuadrotorParams, got {params!r}")
+            sc = sc.replace(params=params)
+        if motor_lag is not None:
+            sc = sc.replace(motor_time_constant=_num("motor_lag", motor_lag, lo=0.0))
+        if len(sc.events) > T.MAX_EVENTS - 1:
+            raise ValueError(f"at most {T.MAX_EVENTS - 1} parameter events are supported, "
+                             f"scenario {sc.name!r} has {len(sc.events)}")
+        self.scenario = sc
+        # ---- trajectory ----
+        self.track: TrackOptions | None = None
+        self.trajectory: trajectories.Trajectory | None = None
+        self.start_at_reference = False
+        if trajectory is None:
+            if sc.name == RANDOM_TRACK_SCENARIO:
+                self.track = TrackOptions.from_any(track_options)
+            else:
+                self.trajectory = sc.trajectory
+        elif isinstance(trajectory, str):
+            if trajectory == "random":
+                self.track = TrackOptions.from_any(track_options)
+                self.start_at_reference = True
+            else:
+                try:
+                    self.trajectory = trajectories.make_trajectory(trajectory)
+                except KeyError as exc:
+                    raise ValueError(str(exc.args[0])) from None
+                self.start_at_reference = True
+        elif isinstance(trajectory, trajectories.Trajectory):
+            self.trajectory = trajectory
+            self.start_at_reference = True
+        else:
+            raise ValueError(f"trajectory must be a Trajectory, a trajectory name or "
+                             f"'random', got {trajectory!r}")
+        if track_options is not None and self.track is None:
+            raise ValueError("track_options needs random tracks (trajectory='random' or the "
+                             "random-track scenario)")
+        if self.track is not None and not T.HAVE_RANDOM_TRACKS:
+            raise ValueError("random tracks need quad_env.trajectories._random_smooth_row")
+        # ---- sensors ----
+        if imu is None:
+            imu = sc.imu
+        if imu is True:
+            self.imu: ImuConfig | None = ImuConfig.paper()
+        elif imu is False:
+            self.imu = None
+        elif isinstance(imu, ImuConfig):
+            self.imu = imu
+        else:
+            raise ValueError(f"imu must be a bool or an ImuConfig, got {imu!r}")
+        if estimator is None:
+            estimator = sc.estimator
+        if estimator not in scenarios.ESTIMATORS:
+            raise ValueError(f"unknown estimator {estimator!r}; valid: "
+                             f"{', '.join(scenarios.ESTIMATORS)}")
+        self.estimator = estimator
+        # ---- actions, timing ----
+        if action_type not in T.ACTION_TYPES:
+            raise ValueError(f"unknown action_type {action_type!r}; valid: "
+                             f"{', '.join(T.ACTION_TYPES)}")
+        self.action_type = action_type
+        ctrl_freq = _num("ctrl_freq", ctrl_freq, positive=True)
+        sim_freq = _num("sim_freq", sim_freq, positive=True)
+        ratio = sim_freq / ctrl_freq
+        substeps = int(round(ratio))
+        if substeps < 1 or abs(ratio - substeps) > 1e-9 * ratio:
+            raise ValueError(f"sim_freq ({sim_freq}) must be an integer multiple of ctrl_freq "
+                             f"({ctrl_freq})")
+        self.ctrl_freq = ctrl_freq
+        self.sim_freq = sim_freq
+        self.ctrl_dt = 1.0 / ctrl_freq
+        self.substeps = substeps
+        self.duration = sc.duration
+        self.default_max_episode_steps = max(1, int(round(sc.duration * ctrl_freq)))
+        # ---- airframe ----
+        self.nominal_params: QuadrotorParams = sc.base_params
+        self.randomization = Randomization.from_any(sc.randomize if randomize is None else randomize)
+        if self.randomization is not None:
+            self.randomization.check_airframe(self.nominal_params)
+        h = 1.0 / sim_freq
+        lags = [("the airframe's motor_time_constant", self.nominal_params.motor_time_constant)]
+        lags += [(f"event at {e.time} s motor_time_constant", e.motor_time_constant)
+                 for e in sc.events if e.motor_time_constant is not None]
+        if self.randomization is not None:
+            lo = self.randomization.motor_time_constant[0]
+            if lo < h:
+                raise ValueError(f"randomization motor_time_constant range starts at {lo} s, "
+                                 f"below the physics step {h} s (the plant's explicit RK4 "
+                                 f"diverges for such short lags)")
+        for what, tau in lags:
+            if 0.0 < tau < h:
+                raise ValueError(f"{what} = {tau} s is positive but below the physics step "
+                                 f"{h} s: use 0 (static motors) or at least {h} s")
+        # ---- task ----
+        weights = dict(DEFAULT_REWARD_WEIGHTS)
+        if reward_weights is not None:
+            bad = sorted(set(reward_weights) - set(weights))
+            if bad:
+                raise ValueError(f"unknown reward weights {bad}; known: {sorted(weights)}")
+            for k, v in reward_weights.items():
+                weights[k] = _num(f"reward_weights[{k!r}]", v)
+        self.reward_weights = weights
+        self.max_position_error = _num("max_position_error", max_position_error, positive=True)
+        self.max_velocity_error = _num("max_velocity_error", max_velocity_error, positive=True)
+        self.max_body_rate = _num("max_body_rate", max_body_rate, positive=True)
+        self.ground_altitude = None if ground_altitude is None else _num(
+            "ground_altitude", ground_altitude)
+        self.ctbr_max_rates = tuple(_num("ctbr_max_rates", v, positive=True)
+                                    for v in np.broadcast_to(ctbr_max_rates, (3,)))
+        self.ctbr_gains = tuple(_num("ctbr_gains", v, positive=True)
+                                for v in np.broadcast_to(ctbr_gains, (3,)))
+        self.obs_low, self.obs_high = self._bounds()
+
+    # ------------------------------------------------------------------------------------------
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        hi = np.zeros(T.OBS_DIM)
+        L = T.OBS_LAYOUT
+        hi[L["position_error"]] = self.max_position_error
+        hi[L["velocity_error"]] = self.max_velocity_error
+        hi[L["rotation"]] = 1.0
+        hi[L["body_rates"]] = 1.5 * self.max_body_rate
+        hi[L["ref_acceleration"]] = 50.0
+        hi[L["ref_jerk"]] = 500.0
+        hi[L["ref_snap"]] = 5000.0
+        hi[L["ref_yaw"]] = (100.0, 50.0, 500.0)
+        hi[L["att_ref_rotation"]] = 1.0
+        hi[L["att_ref_rates"]] = 50.0
+        hi[L["att_ref_acc"]] = 1000.0
+        hi[L["attitude_mode"]] = 1.0
+        hi[L["previous_action"]] = 1.0
+        lo = -hi
+        lo[L["attitude_mode"]] = 0.0
+        return lo.astype(np.float32), hi.astype(np.float32)
+
+    def pack(self, autoreset: int, max_episode_steps: int | None) -> np.ndarray:
+        """The float64 ``cfg`` vector of the kernels."""
+        g = np.zeros(T.GD)
+        p = self.nominal_params
+        g[T.G_DT] = self.ctrl_dt
+        g[T.G_SUBSTEPS] = self.substeps
+        g[T.G_ACTION] = T.ACTION_TYPES.index(self.action_type)
+        g[T.G_MAXSTEPS] = 0 if max_episode_steps is None else max_episode_steps
+        g[T.G_AUTORESET] = autoreset
+        g[T.G_MAX_THRUST] = p.max_thrust
+        g[T.G_MAX_TORQUE:T.G_MAX_TORQUE + 3] = p.max_torque
+        g[T.G_NMIN] = p.rotor_speed_min
+        g[T.G_NMAX] = p.rotor_speed_max
+        g[T.G_JNOM:T.G_JNOM + 9] = p.inertia.ravel()
+        g[T.G_CTBR_RATE:T.G_CTBR_RATE + 3] = self.ctbr_max_rates
+        g[T.G_CTBR_GAIN:T.G_CTBR_GAIN + 3] = self.ctbr_gains
+        pack_params(p, g[T.G_PRM:T.G_PRM + T.PARAM_DIM])
+        g[T.G_SPIN:T.G_SPIN + 4] = p.rotor_spins
+        if self.imu is not None:
+            g[T.G_IMU_ON] = 1.0
+            g[T.G_IMU:T.G_IMU + T.IMU_NPARAM] = self.imu.pack(self.ctrl_dt)
+        if self.estimator == "complementary":
+            from quad_env.sensors import (CF_ACCEL_GAIN, CF_ACCEL_GATE, CF_BIAS_GAIN,
+                                          CF_BIAS_LIMIT, CF_DT, CF_GRAVITY, CF_HEADING_GAIN)
+            cf = np.zeros(CF_NPARAM)
+            cf[CF_DT] = self.ctrl_dt
+            cf[CF_ACCEL_GAIN] = 1.0
+            cf[CF_HEADING_GAIN] = 0.5
+            cf[CF_BIAS_GAIN] = 0.0
+            cf[CF_ACCEL_GATE] = 2.0
+            cf[CF_GRAVITY] = p.gravity
+            cf[CF_BIAS_LIMIT] = math.inf
+            g[T.G_EST] = 1.0
+            g[T.G_CF:T.G_CF + CF_NPARAM] = cf
+        g[T.G_W:T.G_W + T.N_TERMS] = [self.reward_weights[k] for k in T.REWARD_TERMS]
+        g[T.G_MAX_PERR] = self.max_position_error
+        g[T.G_MAX_VERR] = self.max_velocity_error
+        g[T.G_MAX_RATE] = self.max_body_rate
+        if self.ground_altitude is not None:
+            g[T.G_GROUND_ON] = 1.0
+            g[T.G_GROUND_Z] = -self.ground_altitude
+        g[T.G_LOW:T.G_LOW + T.OBS_DIM] = self.obs_low.astype(np.float64)
+        g[T.G_HIGH:T.G_HIGH + T.OBS_DIM] = self.obs_high.astype(np.float64)
+        sc = self.scenario
+        g[T.G_INIT_P:T.G_INIT_P + 3] = sc.initial_position
+        g[T.G_INIT_V:T.G_INIT_V + 3] = sc.initial_velocity
+        g[T.G_INIT_R:T.G_INIT_R + 9] = np.asarray(sc.initial_rotation).ravel()
+        g[T.G_INIT_W:T.G_INIT_W + 3] = sc.initial_body_rates
+        g[T.G_INIT_REF] = 1.0 if self.start_at_reference else 0.0
+        r = self.randomization
+        if r is not None:
+            g[T.G_RAND] = 1.0
+            g[T.G_R_MASS:T.G_R_MASS + 2] = r.mass
+            g[T.G_R_J:T.G_R_J + 2] = r.inertia
+            g[T.G_R_JSPREAD] = r.inertia_spread
+            g[T.G_R_KF:T.G_R_KF + 2] = r.motor_constant
+            g[T.G_R_TAU:T.G_R_TAU + 2] = r.motor_time_constant
+            g[T.G_R_MIN_TW] = r.min_thrust_to_weight
+            g[T.G_R_EV_P] = r.event_probability
+            g[T.G_R_EV_T:T.G_R_EV_T + 2] = r.event_time
+            g[T.G_R_EV_JUMP] = r.event_jump_probability
+            g[T.G_R_EV_RAMP:T.G_R_EV_RAMP + 2] = r.ramp_duration
+            g[T.G_R_INIT:T.G_R_INIT + 4] = (r.position_offset, r.velocity_offset,
+                                            r.attitude_offset, r.body_rate_offset)
+        if self.track is not None:
+            t = self.track
+            g[T.G_TRACK] = 1.0
+            g[T.G_T_VMAX] = t.v_max
+            g[T.G_T_AMAX] = t.a_max
+            g[T.G_T_P0:T.G_T_P0 + 3] = t.start_position
+            g[T.G_T_YAW0] = t.yaw0
+            g[T.G_T_START] = t.start_time
+            g[T.G_T_EXTENT:T.G_T_EXTENT + 3] = t.extent
+            g[T.G_T_OMIN] = t.omega_min
+            g[T.G_T_OMAX] = t.omega_max
+            g[T.G_T_YAWMAX] = t.yaw_max
+            g[T.G_T_YAWRATE] = t.yaw_rate_max
+            g[T.G_T_IMIN] = t.intensity_min
+        else:
+            code, coeffs = self.trajectory.encode()
+            g[T.G_CODE] = code
+            g[T.G_COEF:T.G_COEF + T.TRAJ_PARAMS] = coeffs
+        events = sorted(sc.events, key=lambda e: e.time)  # stable, as scenarios.params_at
+        g[T.G_NEV] = len(events)
+        rows = g[T.G_EV:T.G_EV + T.MAX_EVENTS * T.EVD].reshape(T.MAX_EVENTS, T.EVD)
+        for k, ev in enumerate(events):
+            _pack_event(ev, rows[k])
+        return g
+
+
+def _info_templates():
+    Y = T
+    ref = {
+        "position": (Y.Y_REF + 0, 3), "velocity": (Y.Y_REF + 3, 3),
+        "acceleration": (Y.Y_REF + 6, 3), "jerk": (Y.Y_REF + 9, 3), "snap": (Y.Y_REF + 12, 3),
+        "yaw": (Y.Y_REF + 15, 0), "yaw_rate": (Y.Y_REF + 16, 0), "yaw_acc": (Y.Y_REF + 17, 0),
+        "attitude_mode": (Y.Y_REF + 18, 0), "R_d": (Y.Y_REF + 19, 9),
+        "w_d": (Y.Y_REF + 28, 3), "w_d_dot": (Y.Y_REF + 31, 3),
+    }
+    state = {
+        "position": (Y.Y_STATE + 0, 3), "velocity": (Y.Y_STATE + 3, 3),
+        "rotation": (Y.Y_STATE + 6, 9), "body_rates": (Y.Y_STATE + 15, 3),
+        "rotor_speeds": (Y.Y_STATE + 18, 4),
+    }
+    return state, ref
+
+
+_STATE_FIELDS, _REF_FIELDS = _info_templates()
+_REASONS = np.array(T.TERMINATION_REASONS, dtype=object)
+
+
+_J, _W, _PE = T.Y_J, T.Y_WRENCH, T.Y_PERR
+_S, _R = T.Y_STATE, T.Y_REF
+_Q = T.Y_REF + 15  # yaw, yaw_rate, yaw_acc, attitude_mode
+_TERMS = slice(T.Y_TERMS, T.Y_TERMS + T.N_TERMS)
+
+
+def single_info(Y: np.ndarray) -> dict[str, Any]:
+    """The ``info`` dict of a one-vehicle output ``Y`` (1, YD), not reused afterwards: the
+    arrays in the dict are views of it. (Plain slicing: the cheapest way to make ~20 views.)"""
+    y = Y[0]
+    v = y.tolist()
+    S, R, q = _S, _R, _Q
+    return {
+        "reward_terms": dict(zip(T.REWARD_TERMS, v[_TERMS])),
+        "termination": T.TERMINATION_REASONS[int(v[T.Y_CODE])],
+        "time": v[T.Y_TIME],
+        "true_mass": v[T.Y_MASS],
+        "true_inertia": y[_J:_J + 9].reshape(3, 3),
+        "applied_wrench": y[_W:_W + 4],
+        "saturated": v[T.Y_SAT] != 0.0,
+        "position_error": y[_PE:_PE + 3],
+        "state": {
+            "position": y[S:S + 3],
+            "velocity": y[S + 3:S + 6],
+            "rotation": y[S + 6:S + 15].reshape(3, 3),
+            "body_rates": y[S + 15:S + 18],
+            "rotor_speeds": y[S + 18:S + 22],
+        },
+        "reference": {
+            "position": y[R:R + 3],
+            "velocity": y[R + 3:R + 6],
+            "acceleration": y[R + 6:R + 9],
+            "jerk": y[R + 9:R + 12],
+            "snap": y[R + 12:R + 15],
+            "yaw": v[q],
+            "yaw_rate": v[q + 1],
+            "yaw_acc": v[q + 2],
+            "attitude_mode": v[q + 3],
+            "R_d": y[R + 19:R + 28].reshape(3, 3),
+            "w_d": y[R + 28:R + 31],
+            "w_d_dot": y[R + 31:R + 34],
+        },
+    }
+
+
+def _vfield(Y: np.ndarray, off: int, width: int):
+    n = Y.shape[0]
+    if width == 0:
+        return Y[:, off]
+    if width == 9:
+        return Y[:, off:off + 9].reshape(n, 3, 3)
+    return Y[:, off:off + width]
+
+
+def _with_masks(d: dict, mask: np.ndarray) -> dict:
+    out = {}
+    for k, v in d.items():
+        out[k] = _with_masks(v, mask) if isinstance(v, dict) else v
+        out["_" + k] = mask
+    return out
+
+
+def vector_info(Y: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+    """Gymnasium vector ``info`` (the layout ``SyncVectorEnv`` builds from the single envs'
+    infos): every key has an (N, ...) array and a boolean ``_key`` mask; ``mask`` (read-only,
+    shared by all keys) says which sub-envs reported. Rows outside ``mask`` must be zero."""
+    c = Y[:, T.Y_CODE]
+    names = _REASONS[c.astype(np.intp)] if c.any() else np.full(Y.shape[0], None, dtype=object)
+    d = {
+        "reward_terms": {name: Y[:, T.Y_TERMS + k] for k, name in enumerate(T.REWARD_TERMS)},
+        "termination": names,
+        "time": Y[:, T.Y_TIME],
+        "true_mass": Y[:, T.Y_MASS],
+        "true_inertia": _vfield(Y, T.Y_J, 9),
+        "applied_wrench": Y[:, T.Y_WRENCH:T.Y_WRENCH + 4],
+        "saturated": Y[:, T.Y_SAT] != 0.0,
+        "position_error": Y[:, T.Y_PERR:T.Y_PERR + 3],
+        "state": {k: _vfield(Y, o, w) for k, (o, w) in _STATE_FIELDS.items()},
+        "reference": {k: _vfield(Y, o, w) for k, (o, w) in _REF_FIELDS.items()},
+    }
+    return _with_masks(d, mask)
+
+
+# ---------------------------------------------------------------------------------------------
+class BatchCore:
+    """N vehicles: per-vehicle arrays plus one compiled call per operation.
+
+    Args:
+        num_envs: N >= 1.
+        config: the ``EnvConfig``.
+        autoreset: ``task.AR_*``.
+        max_episode_steps: truncation length (None: never truncate).
+    """
+
+    def __init__(self, num_envs: int, config: EnvConfig, autoreset: int,
+                 max_episode_steps: int | None) -> None:
+        n = int(num_envs)
+        self.n = n
+        self.config = config
+        self.autoreset = autoreset
+        self.max_episode_steps = max_episode_steps
+        self.cfg = config.pack(autoreset, max_episode_steps)
+        self.X = np.zeros((n, T.XD))
+        self.C = np.zeros((n, T.CD), dtype=np.uint64)
+        self.act = np.zeros((n, 4))
+        self.U = np.zeros((n, T.UD))
+        self._flags = (np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_))
+        self.keyed = np.zeros(n, dtype=bool)
+        self.was_reset = np.zeros(n, dtype=bool)
+        self.ops_step = np.full(n, T.OP_STEP, dtype=np.int8)
+        same = autoreset == T.AR_SAME
+        self.fobs = np.zeros((n if same else 1, T.OBS_DIM), dtype=np.float32)
+        self.fY = np.zeros((n if same else 1, T.YD))
+        self._parallel = n >= T.PARALLEL_MIN
+        # large outputs come from small pools of buffers that nothing outside references any
+        # more (as good as fresh arrays, without the page faults of new megabytes every step)
+        self._pools = ([], []) if n >= 64 else None
+
+    def _take(self, k: int, shape: tuple, dtype) -> np.ndarray:
+        pool = self._pools[k]
+        for buf in pool:
+            # references: the pool list, this loop variable, getrefcount's argument; any view
+            # handed out (obs, info arrays) holds one more through its base
+            if sys.getrefcount(buf) == 3:
+                return buf
+        buf = np.empty(shape, dtype=dtype)
+        if len(pool) < 4:
+            pool.append(buf)
+        return buf
+
+    def run(self, ops: np.ndarray, act: np.ndarray, fresh_flags: bool = True):
+        """One compiled call; returns ``(obs, Y, rew, term, trunc)``, ``obs`` and ``Y`` fresh
+        arrays (the info views point into ``Y``), the others fresh unless ``fresh_flags`` is
+        False (the single env reads them at once)."""
+        n = self.n
+        if self._pools is None:
+            obs = np.empty((n, T.OBS_DIM), dtype=np.float32)
+            Y = np.empty((n, T.YD))
+        else:
+            obs = self._take(0, (n, T.OBS_DIM), np.float32)
+            Y = self._take(1, (n, T.YD), np.float64)
+        if fresh_flags:
+            rew = np.empty(n)
+            term = np.empty(n, dtype=np.bool_)
+            trunc = np.empty(n, dtype=np.bool_)
+        else:
+            rew, term, trunc = self._flags
+        if self._parallel:
+            T.run_parallel(ops, self.X, self.C, self.cfg, act, obs, Y, rew, term, trunc,
+                           self.fobs, self.fY, self.U)
+        else:
+            T.run_serial(ops, self.X, self.C, self.cfg, act, obs, Y, rew, term, trunc,
+                         self.fobs, self.fY, self.U)
+        return obs, Y, rew, term, trunc
+
+    # ---- reset ---------------------------------------------------------------------------
+    def set_counters(self, seeds: Sequence[int | None], mask: np.ndarray,
+                     np_random: np.random.Generator) -> None:
+        """Counters for the vehicles about to be reset: a given seed starts a new stream
+        (key from the seed, episode 0); no seed advances the episode counter (a never-seeded
+        vehicle gets a key from ``np_random``)."""
+        C = self.C
+        for i in np.flatnonzero(mask):
+            s = seeds[i]
+            if s is not None:
+                C[i, T.C_KEY] = rng.seed_to_key(s)
+                C[i, T.C_EPISODE] = 0
+                self.keyed[i] = True
+            elif not self.keyed[i]:
+                C[i, T.C_KEY] = rng.seed_to_key(None, np_random)
+                C[i, T.C_EPISODE] = 0
+                self.keyed[i] = True
+            else:
+                C[i, T.C_EPISODE] += np.uint64(1)
+
+    def set_counters_fast(self, seed: int) -> None:
+        """All vehicles: keys ``seed + i`` (as ``set_counters`` with seeds ``seed + i``)."""
+        n = self.n
+        if 0 <= seed and seed + n < 2**63:
+            self.C[:, T.C_KEY] = np.arange(seed, seed + n, dtype=np.uint64)
+        else:
+            self.C[:, T.C_KEY] = [rng.seed_to_key(seed + i) for i in range(n)]
+        self.C[:, T.C_EPISODE] = 0
+        self.keyed[:] = True
+
+    def reset(self, mask: np.ndarray | None, initial_state: Mapping | None):
+        """Reset the vehicles in ``mask`` (all if None; counters already set); re-emit the
+        current observation of the others. Returns ``(obs, Y)``."""
+        n = self.n
+        if mask is None:
+            ops = np.full(n, T.OP_RESET, dtype=np.int8)
+        else:
+            ops = np.where(mask, T.OP_RESET, T.OP_OBSERVE).astype(np.int8)
+        obs, Y, _, _, _ = self.run(ops, self.act)
+        if initial_state:
+            idx = np.arange(n) if mask is None else np.flatnonzero(mask)
+            self._override_state(idx, initial_state)
+            ops2 = np.full(n, T.OP_OBSERVE, dtype=np.int8)
+            ops2[idx] = T.OP_REMEASURE
+            obs, Y2, _, _, _ = self.run(ops2, self.act)
+            if mask is not None:
+                Y2[~mask] = 0.0
+            Y = Y2
+        self.was_reset[mask if mask is not None else slice(None)] = True
+        return obs, Y
+
+    def _override_state(self, idx: np.ndarray, init: Mapping) -> None:
+        allowed = {"position", "velocity", "rotation", "body_rates"}
+        bad = sorted(set(init) - allowed)
+        if bad:
+            raise ValueError(f"unknown initial_state keys {bad}; known: {sorted(allowed)}")
+        k = len(idx)
+        s = T.X_STATE
+
+        def get(name, shape):
+            v = np.asarray(init[name], dtype=np.float64)
+            try:
+                v = np.broadcast_to(v, (k,) + shape)
+            except ValueError:
+                raise ValueError(f"initial_state[{name!r}] must have shape {shape} or "
+                                 f"({k},) + {shape}, got {v.shape}") from None
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"initial_state[{name!r}] must be finite")
+            return v
+
+        if "position" in init:
+            self.X[idx, s:s + 3] = get("position", (3,))
+        if "velocity" in init:
+            self.X[idx, s + 3:s + 6] = get("velocity", (3,))
+        if "rotation" in init:
+            R = get("rotation", (3, 3))
+            err = np.abs(np.einsum("kji,kjl->kil", R, R) - np.eye(3)).max() if k else 0.0
+            if err > 1e-6 or (k and np.any(np.linalg.det(R) <= 0)):
+                raise ValueError("initial_state['rotation'] must be a rotation matrix")
+            self.X[idx, s + 6:s + 15] = R.reshape(k, 9)
+        if "body_rates" in init:
+            self.X[idx, s + 15:s + 18] = get("body_rates", (3,))
+
+    # ---- action scaling (nominal airframe) ------------------------------------------------
+    def measured_rates(self) -> np.ndarray:
+        return self.X[:, T.X_GYRO:T.X_GYRO + 3]
+
+    def action_to_wrench(self, a: np.ndarray, w_meas: np.ndarray):
+        """(k, 4) normalized actions -> thrust (k,) N and torque (k, 3) N m (see the envs)."""
+        g = self.cfg
+        a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+        at = self.config.action_type
+        if at == "motor_speeds":
+            p = self.config.nominal_params
+            n = g[T.G_NMIN] + 0.5 * (a + 1.0) * (g[T.G_NMAX] - g[T.G_NMIN])
+            w = (p.k_f * n * n) @ p.allocation_matrix.T
+            return w[:, 0], w[:, 1:]
+        f = 0.5 * (a[:, 0] + 1.0) * g[T.G_MAX_THRUST]
+        if at == "thrust_torque":
+            return f, a[:, 1:] * g[T.G_MAX_TORQUE:T.G_MAX_TORQUE + 3]
+        J = self.config.nominal_params.inertia
+        wc = a[:, 1:] * g[T.G_CTBR_RATE:T.G_CTBR_RATE + 3]
+        e = g[T.G_CTBR_GAIN:T.G_CTBR_GAIN + 3] * (wc - w_meas)
+        tau = e @ J.T + np.cross(w_meas, w_meas @ J.T)
+        return f, tau
+
+    def wrench_to_action(self, f, tau, w_meas: np.ndarray) -> np.ndarray:
+        """Inverse of ``action_to_wrench`` (clipped to [-1, 1]); float32 (k, 4)."""
+        g = self.cfg
+        f = np.asarray(f, dtype=np.float64).reshape(-1)
+        tau = np.asarray(tau, dtype=np.float64).reshape(-1, 3)
+        at = self.config.action_type
+        k = max(f.shape[0], tau.shape[0])
+        out = np.empty((k, 4))
+        if at == "motor_speeds":
+            p = self.config.nominal_params
+            wr = np.concatenate([np.broadcast_to(f, (k,))[:, None],
+                                 np.broadcast_to(tau, (k, 3))], axis=1)
+            fi = np.clip(wr @ p.allocation_inverse.T, p.rotor_thrust_min, p.rotor_thrust_max)
+            n = np.sqrt(fi / p.k_f)
+            out[:] = 2.0 * (n - g[T.G_NMIN]) / (g[T.G_NMAX] - g[T.G_NMIN]) - 1.0
+        else:
+            out[:, 0] = 2.0 * f / g[T.G_MAX_THRUST] - 1.0
+            if at == "thrust_torque":
+                out[:, 1:] = tau / g[T.G_MAX_TORQUE:T.G_MAX_TORQUE + 3]
+            else:
+                J = self.config.nominal_params.inertia
+                h = tau - np.cross(w_meas, w_meas @ J.T)
+                e = np.linalg.solve(J, h.T).T
+                wc = w_meas + e / g[T.G_CTBR_GAIN:T.G_CTBR_GAIN + 3]
+                out[:, 1:] = wc / g[T.G_CTBR_RATE:T.G_CTBR_RATE + 3]
+        return np.clip(out, -1.0, 1.0).astype(np.float32)

@@ -1,0 +1,287 @@
+"""``QuadrotorEnv``: one quadrotor, the N = 1 case of the batched core (``core.py``)."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from quad_env.envs import task as T
+from quad_env.envs.core import BatchCore, EnvConfig, single_info
+from quad_env.params import QuadrotorParams
+
+__all__ = ["QuadrotorEnv", "OBS_LAYOUT"]
+
+OBS_LAYOUT = dict(T.OBS_LAYOUT)
+
+_DOC_COMMON = r"""
+    ## Action Space
+
+    `Box(-1, 1, (4,), float32)`, scaled by the **nominal** airframe (the scenario's airframe at
+    t = 0, `env.nominal_params`), so an action means the same whatever the hidden true
+    parameters are. Out-of-range values are clipped.
+
+    | `action_type` | `a[0]` | `a[1:4]` |
+    |---|---|---|
+    | `"thrust_torque"` (default) | `f = (a0 + 1)/2 * max_thrust` (N) | `tau_k = a_k * max_torque[k]` (N m, FRD) |
+    | `"motor_speeds"` | `n_i = n_min + (a_i + 1)/2 (n_max - n_min)` (rad/s), all four entries | |
+    | `"ctbr"` | `f` as above | rate command `a_k * ctbr_max_rates[k]` (rad/s) through the inner loop `tau = J_nom K (w_c - w_m) + w_m x J_nom w_m` |
+
+    The wrench goes through the mixer with the documented saturation priority (roll/pitch,
+    then yaw, then thrust) and the motor lag; `info["saturated"]` says when it was changed.
+    `env.action_to_wrench(a)` and `env.wrench_to_action(f, tau)` convert (for `"ctbr"` at the
+    current measured rates `w_m`; for `"motor_speeds"` through the nominal allocation matrix).
+
+    ## Observation Space
+
+    `Box(low, high, (50,), float32)`, layout `env.obs_layout` (name -> slice):
+
+    | slice | name | meaning |
+    |---|---|---|
+    | 0:3 | `position_error` | `p - p_ref` (inertial NED, m) |
+    | 3:6 | `velocity_error` | `v - p_ref_dot` (m/s) |
+    | 6:15 | `rotation` | `R` body->inertial, row-major (the estimate with `estimator="complementary"`) |
+    | 15:18 | `body_rates` | `w` (rad/s, body FRD); the gyro (minus the filter's bias estimate) when the IMU is on |
+    | 18:21 | `ref_acceleration` | `p_ref_ddot` (m/s^2) |
+    | 21:24 | `ref_jerk` | `p_ref^(3)` |
+    | 24:27 | `ref_snap` | `p_ref^(4)` |
+    | 27:30 | `ref_yaw` | `psi_ref, psi_ref_dot, psi_ref_ddot` |
+    | 30:39 | `att_ref_rotation` | `R_d` of attitude-only segments (identity otherwise) |
+    | 39:42 | `att_ref_rates` | `w_d` (desired frame, rad/s) |
+    | 42:45 | `att_ref_acc` | `w_d_dot` (rad/s^2) |
+    | 45:46 | `attitude_mode` | 1.0 in attitude-only segments (flip), else 0.0 |
+    | 46:50 | `previous_action` | last (clipped) action; zeros after a reset |
+
+    Bounds: `+-max_position_error`, `+-max_velocity_error`, `+-1` for rotations and actions,
+    `+-1.5 max_body_rate` for the rates, and fixed generous bounds for the reference terms
+    (50 m/s^2, 500 m/s^3, 5000 m/s^4, yaw 100 rad / 50 rad/s / 500 rad/s^2, `w_d` 50 rad/s,
+    `w_d_dot` 1000 rad/s^2). Values are clipped into the box (only sensor noise or an exotic
+    reference can reach its edges: the episode terminates when the true errors or rates leave
+    the region), and a non-finite entry reads 0, so the observation is always finite and inside
+    the space. True parameters are never observed; they are in `info`.
+
+    ## Rewards
+
+    Per step `r = alive - w_p |p - p_ref| - w_v |v - p_ref_dot| - w_a angle(R_d^T R) [attitude
+    segments] - w_s |a - a_prev|^2`, and `- termination` on the step that terminates.
+    Weights `reward_weights` (defaults `alive=1, position=1, velocity=0.1, attitude=0.5,
+    smoothness=0.05, termination=100`); each signed term is in `info["reward_terms"]` (their
+    sum is the reward).
+
+    ## Starting State
+
+    At rest at the scenario's initial state (the reference's first point when `trajectory` is
+    given), rotors at the hover speed of the true airframe; with randomization, uniform
+    perturbations of position, velocity, attitude and rates. `reset(options={"initial_state":
+    {"position", "velocity", "rotation", "body_rates"}})` (any subset) overrides it.
+    All randomness is a function of the seed: per-vehicle counter-based streams keyed by
+    `reset(seed=...)` and advanced by each later `reset()` without a seed.
+
+    ## Episode End
+
+    `terminated` with `info["termination"]` naming the reason (None while flying):
+    `"non_finite"` (state not finite), `"crash"` (altitude below `ground_altitude`),
+    `"body_rate_limit"` (a true body rate beyond `max_body_rate`), `"out_of_bounds"`
+    (`|p - p_ref| > max_position_error` or `|v - p_ref_dot| > max_velocity_error`),
+    `"invalid_action"` (vector env only: the single env raises `ValueError`).
+    `truncated` from the time limit: `max_episode_steps` of the registration is the scenario's
+    duration times `ctrl_freq` (pass `max_episode_steps` to `gym.make` with another
+    `ctrl_freq`).
+
+    ## Info
+
+    `reward_terms` (dict of floats), `termination` (str or None), `time` (s),
+    `true_mass` (kg), `true_inertia` (3x3), `applied_wrench` ([f, tau], from the rotor speeds
+    at the end of the step), `saturated` (bool), `position_error` (3,), `state` (dict:
+    `position`, `velocity`, `rotation` 3x3, `body_rates`, `rotor_speeds`, all true), and
+    `reference` (dict: `position`, `velocity`, `acceleration`, `jerk`, `snap`, `yaw`,
+    `yaw_rate`, `yaw_acc`, `attitude_mode`, `R_d` 3x3, `w_d`, `w_d_dot`). The true parameters
+    are the ones in force from `time` on (events take effect at the first control step at or
+    after their time).
+
+    ## Arguments
+
+    - `scenario`: a name from `quad_env.scenarios.names()` (`"hover"`, `"helix-nominal"`,
+      `"figure8-nominal"`, `"flip"`, `"random-track"`, ...) or a `Scenario`.
+    - `trajectory`: a `Trajectory`, a name of `trajectories.make_trajectory`, or `"random"`
+      (a random smooth track per episode, `track_options`), replacing the scenario's.
+    - `uncertainty`: `"none"`, `"m"`, `"J"`, `"mJ"`: the paper's jumps (inertia to
+      diag(0.0030, 0.0037, 0.0051) at 10 s, mass to 0.093 kg at 20 s), replacing the
+      scenario's events; None keeps them.
+    - `imu`: True (the paper's IMU, `ImuConfig.paper()`), False, or an `ImuConfig`; None: the
+      scenario's.
+    - `estimator`: `"none"` (true attitude) or `"complementary"` (Mahony filter on the IMU,
+      heading from the true attitude as a compass would give); None: the scenario's.
+    - `action_type`: `"thrust_torque"`, `"motor_speeds"` or `"ctbr"`.
+    - `randomize`: True (the `Randomization()` training ranges), False, a dict of
+      `Randomization` fields or a `Randomization`; None: the scenario's flag.
+    - `motor_lag`: motor time constant (s) of the true airframe; None: the scenario's.
+    - `ctrl_freq`, `sim_freq`: control and physics rates (Hz, `sim_freq` a multiple).
+    - `reward_weights`: dict overriding the default weights.
+    - `params`: the airframe (`QuadrotorParams`), default the scenario's (Parrot Mambo).
+    - `max_position_error`, `max_velocity_error`, `max_body_rate`, `ground_altitude`
+      (None: no ground): the termination region.
+    - `ctbr_max_rates`, `ctbr_gains`: the `"ctbr"` scaling and inner-loop gains.
+    - `track_options`: dict of `TrackOptions` for random tracks.
+    - `render_mode`: None or `"rgb_array"`.
+"""
+
+
+class QuadrotorEnv(gym.Env):
+    __doc__ = r"""
+    ## Description
+
+    One quadrotor (the Parrot Mambo of Gu, Primatesta & Rizzo by default) tracking a reference
+    trajectory: RK4 rigid-body dynamics at `sim_freq`, a rotor mixer with saturation and motor
+    lag, optional IMU noise and attitude estimation, and scheduled changes of the true mass and
+    inertia the controller is not told about. Frames: inertial North-East-Down, body
+    Front-Right-Down. It is the single-vehicle case of the same compiled batch kernel as
+    `QuadrotorVectorEnv`, so sub-env i of a vector env equals this env seeded for sub-env i.
+    """ + _DOC_COMMON + r"""
+    ## Version History
+
+    - v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 200}
+
+    def __init__(
+        self,
+        scenario: str = "hover",
+        *,
+        trajectory=None,
+        uncertainty: str | None = None,
+        imu=None,
+        estimator: str | None = None,
+        action_type: str = "thrust_torque",
+        randomize=None,
+        motor_lag: float | None = None,
+        ctrl_freq: float = 200.0,
+        sim_freq: float = 1000.0,
+        reward_weights: Mapping[str, float] | None = None,
+        params: QuadrotorParams | None = None,
+        max_position_error: float = 10.0,
+        max_velocity_error: float = 20.0,
+        max_body_rate: float = 35.0,
+        ground_altitude: float | None = 0.0,
+        ctbr_max_rates=(15.0, 15.0, 5.0),
+        ctbr_gains=(20.0, 20.0, 10.0),
+        track_options=None,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+        self.config = EnvConfig(
+            scenario, trajectory=trajectory, uncertainty=uncertainty, imu=imu,
+            estimator=estimator, action_type=action_type, randomize=randomize,
+            motor_lag=motor_lag, ctrl_freq=ctrl_freq, sim_freq=sim_freq,
+            reward_weights=reward_weights, params=params,
+            max_position_error=max_position_error, max_velocity_error=max_velocity_error,
+            max_body_rate=max_body_rate, ground_altitude=ground_altitude,
+            ctbr_max_rates=ctbr_max_rates, ctbr_gains=ctbr_gains, track_options=track_options,
+        )
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=int(round(self.config.ctrl_freq)))
+        self._core = BatchCore(1, self.config, T.AR_DISABLED, None)
+        self.observation_space = spaces.Box(self.config.obs_low, self.config.obs_high,
+                                            (T.OBS_DIM,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self._renderer = None
+        self._reset_done = False
+        self._seeds = [None]
+
+    # ---- contract attributes ----------------------------------------------------------------
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        """Observation layout: name -> slice (see the class docstring)."""
+        return dict(T.OBS_LAYOUT)
+
+    @property
+    def nominal_params(self) -> QuadrotorParams:
+        """The nominal airframe that scales the actions (the true one at t = 0 before
+        randomization)."""
+        return self.config.nominal_params
+
+    @property
+    def ctrl_dt(self) -> float:
+        """Control period (s): simulated time per step."""
+        return self.config.ctrl_dt
+
+    @property
+    def action_type(self) -> str:
+        return self.config.action_type
+
+    @property
+    def scenario(self):
+        """The resolved ``quad_env.scenarios.Scenario`` (events included)."""
+        return self.config.scenario
+
+    def action_to_wrench(self, action) -> tuple[float, np.ndarray]:
+        """Collective thrust (N) and body torque (3,) (N m) that ``action`` (4,) commands
+        (clipped first; for ``"ctbr"`` at the current measured rates)."""
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (4,):
+            raise ValueError(f"action must have shape (4,), got {a.shape}")
+        f, tau = self._core.action_to_wrench(a[None], self._core.measured_rates())
+        return float(f[0]), tau[0]
+
+    def wrench_to_action(self, thrust, torque) -> np.ndarray:
+        """The action (float32 (4,), clipped to [-1, 1]) commanding ``thrust`` (N) and
+        ``torque`` (3,) (N m): the inverse of ``action_to_wrench`` inside the box. For
+        ``"motor_speeds"`` the rotor thrusts come from the nominal allocation inverse
+        (clipped to the rotor limits)."""
+        tau = np.asarray(torque, dtype=np.float64)
+        if np.shape(thrust) not in ((), (1,)) or tau.shape != (3,):
+            raise ValueError("thrust must be a scalar and torque a 3-vector")
+        return self._core.wrench_to_action(thrust, tau, self._core.measured_rates())[0]
+
+    # ---- Gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if isinstance(seed, np.integer):
+            seed = int(seed)
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int)):
+            raise ValueError(f"seed must be an int or None, got {seed!r}")
+        super().reset(seed=seed)
+        core = self._core
+        core.set_counters([None if seed is None else int(seed)], np.ones(1, bool),
+                          self.np_random)
+        init = None
+        if options:
+            bad = sorted(set(options) - {"initial_state"})
+            if bad:
+                raise ValueError(f"unknown reset options {bad}; known: ['initial_state']")
+            init = options.get("initial_state")
+        obs, Y = core.reset(None, init)
+        self._reset_done = True
+        return obs[0], single_info(Y)
+
+    def step(self, action):
+        if not self._reset_done:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (4,):
+            raise ValueError(f"action must have shape (4,), got {a.shape}")
+        core = self._core
+        core.act[0] = a
+        obs, Y, rew, term, _ = core.run(core.ops_step, core.act, fresh_flags=False)
+        if term[0] and Y[0, T.Y_CODE] == T.TERM_INVALID:
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        return obs[0], float(rew[0]), bool(term[0]), False, single_info(Y)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from quad_env.envs.rendering import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer()
+        return self._renderer.draw_vehicle(self._core, 0)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

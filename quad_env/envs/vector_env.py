@@ -1,0 +1,282 @@
+"""``QuadrotorVectorEnv``: N quadrotors stepped by one compiled call (``core.py``)."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from quad_env.envs import task as T
+from quad_env.envs.core import BatchCore, EnvConfig, vector_info
+from quad_env.envs.quadrotor_env import _DOC_COMMON
+from quad_env.params import QuadrotorParams
+
+__all__ = ["QuadrotorVectorEnv"]
+
+_AR = {AutoresetMode.NEXT_STEP: T.AR_NEXT, AutoresetMode.SAME_STEP: T.AR_SAME,
+       AutoresetMode.DISABLED: T.AR_DISABLED}
+
+
+class QuadrotorVectorEnv(VectorEnv):
+    __doc__ = r"""
+    ## Description
+
+    `num_envs` independent quadrotors (see `QuadrotorEnv`), all advanced by one compiled,
+    multi-threaded call per `step`: events, plant, sensors, reference, observation, reward and
+    termination are fused in one kernel. Each sub-env has its own randomization, events and
+    noise streams; with the same seed, sub-env i produces exactly (bit for bit) what
+    `QuadrotorEnv` reset with seed `seed + i` produces, for any `num_envs`. It is the
+    `vector_entry_point` of the registered ids, so `gym.make_vec(id, num_envs=N)` builds it.
+
+    ## Vector conventions
+
+    - Spaces: `single_observation_space`/`single_action_space` as `QuadrotorEnv`;
+      `observation_space` (N, 50) and `action_space` (N, 4).
+    - `reset(seed=s)` seeds sub-env i with `s + i` (a list seeds each); `reset()` without a seed
+      starts the next episode of every sub-env. `options={"reset_mask": mask}` resets only the
+      masked sub-envs (the others return their current observation; their info masks are
+      False); `options={"initial_state": {...}}` as the single env, values of shape (3,) or
+      (k, 3) for the k reset sub-envs.
+    - Autoreset (`autoreset_mode`, declared in `metadata["autoreset_mode"]`): `NEXT_STEP`
+      (default): the call after a sub-env ended resets it (reward 0, not terminated/truncated,
+      the action is ignored); `SAME_STEP`: it is reset in the step that ended it, the returned
+      observation is the new episode's first, and `info["final_obs"]` (object array, None for
+      the others) and `info["final_info"]` hold the last ones; `DISABLED`: reset with a mask.
+    - Truncation: by the env itself after `max_episode_steps` (default the scenario's duration
+      times `ctrl_freq`; -1: never).
+    - A non-finite action row terminates that sub-env with `info["termination"] ==
+      "invalid_action"` (its state is not advanced; the other sub-envs are untouched);
+      a wrong action shape raises `ValueError`.
+    - `info` follows Gymnasium's vector convention exactly as `SyncVectorEnv` builds it from the
+      single envs' infos: every key holds an array with a leading N axis (nested dicts for
+      `reward_terms`, `state` and `reference`), and a boolean `_key` mask beside it (all True
+      after a step; the reset mask after a masked reset). Arrays are views of one fresh buffer
+      per call (never overwritten later). `termination` is an object array (str or None).
+    - `action_to_wrench(a)` takes (N, 4) and returns thrust (N,) and torque (N, 3);
+      `wrench_to_action(f, tau)` the inverse (float32 (N, 4)).
+    - `render()` returns a tuple of frames of the sub-envs in `render_indices` (default the
+      first).
+    """ + _DOC_COMMON.replace("## Arguments", "## Arguments\n\n    - `num_envs`: N >= 1.\n"
+                              "    - `max_episode_steps`: truncation length (`make_vec` passes "
+                              "the registration's).\n    - `autoreset_mode`: an "
+                              "`AutoresetMode` or its value string.\n    - `render_indices`: "
+                              "sub-envs drawn by `render()`.") + r"""
+    ## Version History
+
+    - v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 200,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario: str = "hover",
+        *,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        trajectory=None,
+        uncertainty: str | None = None,
+        imu=None,
+        estimator: str | None = None,
+        action_type: str = "thrust_torque",
+        randomize=None,
+        motor_lag: float | None = None,
+        ctrl_freq: float = 200.0,
+        sim_freq: float = 1000.0,
+        reward_weights: Mapping[str, float] | None = None,
+        params: QuadrotorParams | None = None,
+        max_position_error: float = 10.0,
+        max_velocity_error: float = 20.0,
+        max_body_rate: float = 35.0,
+        ground_altitude: float | None = 0.0,
+        ctbr_max_rates=(15.0, 15.0, 5.0),
+        ctbr_gains=(20.0, 20.0, 10.0),
+        track_options=None,
+        render_mode: str | None = None,
+        render_indices: Sequence[int] = (0,),
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r}; valid: "
+                             f"{[m.value for m in AutoresetMode]}") from None
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or one of "
+                             f"{self.metadata['render_modes']}, got {render_mode!r}")
+        self.config = EnvConfig(
+            scenario, trajectory=trajectory, uncertainty=uncertainty, imu=imu,
+            estimator=estimator, action_type=action_type, randomize=randomize,
+            motor_lag=motor_lag, ctrl_freq=ctrl_freq, sim_freq=sim_freq,
+            reward_weights=reward_weights, params=params,
+            max_position_error=max_position_error, max_velocity_error=max_velocity_error,
+            max_body_rate=max_body_rate, ground_altitude=ground_altitude,
+            ctbr_max_rates=ctbr_max_rates, ctbr_gains=ctbr_gains, track_options=track_options,
+        )
+        if max_episode_steps is None:
+            max_episode_steps = self.config.default_max_episode_steps
+        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps,
+                                                                 (int, np.integer)):
+            raise ValueError(f"max_episode_steps must be an int, got {max_episode_steps!r}")
+        if max_episode_steps == -1:
+            self.max_episode_steps = None
+        elif max_episode_steps >= 1:
+            self.max_episode_steps = int(max_episode_steps)
+        else:
+            raise ValueError(f"max_episode_steps must be >= 1 or -1, got {max_episode_steps}")
+        n = int(num_envs)
+        self.num_envs = n
+        self.autoreset_mode = mode
+        self.render_mode = render_mode
+        self.render_indices = tuple(int(i) for i in render_indices)
+        if any(not 0 <= i < n for i in self.render_indices):
+            raise ValueError(f"render_indices must lie in [0, {n}), got {render_indices!r}")
+        self.metadata = dict(self.metadata, autoreset_mode=mode,
+                             render_fps=int(round(self.config.ctrl_freq)))
+        self._core = BatchCore(n, self.config, _AR[mode], self.max_episode_steps)
+        self.single_observation_space = spaces.Box(self.config.obs_low, self.config.obs_high,
+                                                   (T.OBS_DIM,), np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self._all = np.ones(n, dtype=bool)
+        self._all.setflags(write=False)
+        self._reset_done = False
+        self._renderers: dict[int, Any] = {}
+
+    # ---- contract attributes ----------------------------------------------------------------
+    @property
+    def obs_layout(self) -> dict[str, slice]:
+        """Observation layout: name -> slice (the single observation's last axis)."""
+        return dict(T.OBS_LAYOUT)
+
+    @property
+    def nominal_params(self) -> QuadrotorParams:
+        return self.config.nominal_params
+
+    @property
+    def ctrl_dt(self) -> float:
+        return self.config.ctrl_dt
+
+    @property
+    def action_type(self) -> str:
+        return self.config.action_type
+
+    @property
+    def scenario(self):
+        return self.config.scenario
+
+    def action_to_wrench(self, actions) -> tuple[np.ndarray, np.ndarray]:
+        """Thrust (N,) and torque (N, 3) commanded by ``actions`` (N, 4) (see ``QuadrotorEnv``)."""
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 4):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {a.shape}")
+        return self._core.action_to_wrench(a, self._core.measured_rates())
+
+    def wrench_to_action(self, thrust, torque) -> np.ndarray:
+        """Actions float32 (N, 4) commanding ``thrust`` (N,) and ``torque`` (N, 3)."""
+        n = self.num_envs
+        f = np.broadcast_to(np.asarray(thrust, dtype=np.float64), (n,))
+        tau = np.broadcast_to(np.asarray(torque, dtype=np.float64), (n, 3))
+        return self._core.wrench_to_action(f, tau, self._core.measured_rates())
+
+    # ---- Gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: dict[str, Any] | None = None):
+        n = self.num_envs
+        core = self._core
+        options = dict(options or {})
+        bad = sorted(set(options) - {"reset_mask", "initial_state"})
+        if bad:
+            raise ValueError(f"unknown reset options {bad}; known: ['initial_state', 'reset_mask']")
+        mask = options.get("reset_mask")
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.dtype != np.bool_ or mask.shape != (n,):
+                raise ValueError(f"reset_mask must be a bool array of shape ({n},), got "
+                                 f"{mask.dtype} {mask.shape}")
+            if not mask.any():
+                raise ValueError("reset_mask must select at least one sub-env")
+            if not self._reset_done and not mask.all():
+                raise ValueError("the first reset must reset every sub-env")
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            super().reset(seed=int(seed))
+            seeds = None
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"a list of seeds must have length {n}, got {len(seeds)}")
+            for s in seeds:
+                if s is not None and not isinstance(s, (int, np.integer)):
+                    raise ValueError(f"seeds must be ints or None, got {s!r}")
+        if seeds is None:
+            if mask is None:
+                core.set_counters_fast(int(seed))
+            else:
+                core.set_counters([int(seed) + i for i in range(n)], mask, self.np_random)
+        else:
+            core.set_counters(seeds, self._all if mask is None else mask, self.np_random)
+        obs, Y = core.reset(mask, options.get("initial_state"))
+        self._reset_done = True
+        if mask is None:
+            info = vector_info(Y, self._all)
+        else:
+            m = mask.copy()
+            m.setflags(write=False)
+            info = vector_info(Y, m)
+        return obs, info
+
+    def step(self, actions):
+        if not self._reset_done:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        core = self._core
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 4):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 4), got {a.shape}")
+        if not a.flags.c_contiguous:
+            a = np.ascontiguousarray(a)
+        obs, Y, rew, term, trunc = core.run(core.ops_step, a)
+        info = vector_info(Y, self._all)
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            done = term | trunc
+            if done.any():
+                idx = np.flatnonzero(done)
+                final_obs = np.full(self.num_envs, None, dtype=object)
+                for i in idx:
+                    final_obs[i] = core.fobs[i].copy()
+                fY = np.zeros_like(core.fY)
+                fY[idx] = core.fY[idx]
+                done.setflags(write=False)
+                info["final_obs"] = final_obs
+                info["_final_obs"] = done
+                info["final_info"] = vector_info(fY, done)
+                info["_final_info"] = done
+        return obs, rew, term, trunc, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        from quad_env.envs.rendering import Renderer
+
+        frames = []
+        for i in self.render_indices:
+            r = self._renderers.get(i)
+            if r is None:
+                r = self._renderers[i] = Renderer()
+            frames.append(r.draw_vehicle(self._core, i))
+        return tuple(frames)
+
+    def close_extras(self, **kwargs) -> None:
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
