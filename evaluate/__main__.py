@@ -16,13 +16,23 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--json", dest="json_path", default=None, help="write the results as JSON here")
     b.add_argument("--peers", action="store_true", help="also run peer simulators when installed")
 
+    from evaluate import compare as _compare
+    from evaluate import paper as _paper
+
+    _paper.add_arguments(sub.add_parser("paper", help="the paper's Table 2 and Figures 2-5"))
+    _compare.add_arguments(
+        sub.add_parser("compare", help="controllers against learned and residual policies")
+    )
+
     args = parser.parse_args(argv)
+    if args.command == "paper":
+        return _paper.main_from_args(args)
+    if args.command == "compare":
+        return _compare.main(args)
     if args.command == "bench":
         from evaluate import bench
 
-        if args.peers and not hasattr(bench, "run_peers"):
-            print("[bench] --peers: peer benchmarks are not available in this version")
-        bench.run_bench(args.which, quick=args.quick, json_path=args.json_path)
+        bench.run_bench(args.which, quick=args.quick, json_path=args.json_path, peers=args.peers)
         return 0
     return 1
 

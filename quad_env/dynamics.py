@@ -11,6 +11,7 @@ Model (inertial NED, body FRD, ``R`` body -> inertial)::
     R_dot = R hat(w)
     J w_dot = -w x (J w) + tau + tau_ext
     n_dot = (n_cmd - n) / tau_motor                    (n = n_cmd when tau_motor = 0)
+                                                       (integrated exactly: command held)
     [f, tau] = A [k_f n_i^2]
 
 The rotation matrix is integrated entry-wise by RK4 and pulled back onto SO(3) after every
@@ -320,19 +321,38 @@ def advance_vehicle(x, prm, cmd, mode, fe, te, dt, substeps, scratch, wrench_out
     yt = scratch[4]
     h = dt / substeps
     R = x[S_ROT : S_ROT + 9].reshape((3, 3))
+    # The motor lag is linear with a constant command, so the rotor speeds are known exactly
+    # over a substep, n(s) = n_cmd + (n0 - n_cmd) exp(-s / tau): the stages use those values
+    # (stable and exact for any tau > 0, however short next to the physics step).
+    lagged = not const_wrench
+    if lagged:
+        decay_half = math.exp(-0.5 * h / prm[P_TAU])
+        decay_full = decay_half * decay_half
     for _ in range(substeps):
         _rhs(x, prm, ncmd_out, const_wrench, wrench, fe, te, k1)
         for j in range(STATE_DIM):
             yt[j] = x[j] + 0.5 * h * k1[j]
+        if lagged:
+            for i in range(4):
+                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_half
         _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k2)
         for j in range(STATE_DIM):
             yt[j] = x[j] + 0.5 * h * k2[j]
+        if lagged:
+            for i in range(4):
+                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_half
         _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k3)
         for j in range(STATE_DIM):
             yt[j] = x[j] + h * k3[j]
+        if lagged:
+            for i in range(4):
+                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_full
         _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k4)
-        for j in range(STATE_DIM):
+        for j in range(S_ROTOR):
             x[j] += (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        if lagged:
+            for i in range(4):
+                x[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_full
         orthonormalize_into(R)
     _applied_wrench(x, prm, ideal, cmd, wrench_out)
     # specific force: R^T (v_dot - g e3) = -(f/m) e3 + R^T (f_ext + f_drag) / m

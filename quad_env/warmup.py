@@ -20,10 +20,7 @@ _MODULES = ["quad_env.so3", "quad_env.rng", "quad_env.dynamics", "quad_env.traje
 def main() -> None:
     t0 = time.perf_counter()
     for name in _MODULES:
-        try:
-            importlib.import_module(name)
-        except ImportError as exc:  # a module that does not exist yet in this checkout
-            print(f"[warmup] skip {name}: {exc}")
+        importlib.import_module(name)
     from quad_env import QuadrotorParams, so3
     from quad_env.dynamics import Plant
 
@@ -33,28 +30,28 @@ def main() -> None:
         plant = Plant(QuadrotorParams.mambo(), n)
         plant.step_wrench(np.full(n, 0.6), np.zeros((n, 3)))
         plant.step_rotor_speeds(np.full((n, 4), 1800.0))
-    try:
-        import gymnasium as gym
+    from quad_env import trajectories
 
-        import quad_env  # noqa: F401  (registers the environments)
+    trajectories.warmup()
+    import gymnasium as gym
 
-        for env_id in [k for k in gym.registry if k.startswith("quad_env/")]:
-            env = gym.make(env_id)
+    import quad_env  # noqa: F401  (registers the environments)
+
+    for env_id in [k for k in gym.registry if k.startswith("quad_env/")]:
+        for action_type in ("thrust_torque", "motor_speeds", "ctbr"):
+            env = gym.make(env_id, action_type=action_type)
             env.reset(seed=0)
             env.step(env.action_space.sample())
             env.close()
-            venv = gym.make_vec(env_id, num_envs=2)
+        # 300 sub-envs: above the size where the parallel kernels take over
+        for n in (2, 300):
+            venv = gym.make_vec(env_id, num_envs=n)
             venv.reset(seed=0)
             venv.step(venv.action_space.sample())
             venv.close()
-    except Exception as exc:  # environments not available: plant kernels are still warm
-        print(f"[warmup] environments skipped: {exc}")
-    try:
-        from policies import warmup as policy_warmup  # type: ignore[attr-defined]
+    import policies
 
-        policy_warmup()
-    except (ImportError, AttributeError):
-        pass
+    policies.warmup()
     print(f"[warmup] done in {time.perf_counter() - t0:.1f} s")
 
 

@@ -159,7 +159,16 @@ def test_motor_lag_reaches_63_percent_after_one_time_constant():
     for _ in range(6):  # 6 x 5 ms = one time constant
         plant.step_rotor_speeds(np.full((1, 4), n1))
     frac = (plant.rotor_speeds[0] - n0) / (n1 - n0)
-    assert np.allclose(frac, 1 - np.exp(-1), atol=1e-6)
+    assert np.allclose(frac, 1 - np.exp(-1), atol=1e-12)
+
+
+def test_motor_lag_shorter_than_the_physics_step_stays_stable():
+    plant = Plant(MAMBO.replace(motor_time_constant=1e-5), 1, ctrl_dt=0.005, substeps=5)
+    plant.reset(position=[0, 0, -4], rotor_speeds=np.full(4, 1500.0))
+    for _ in range(10):
+        plant.step_rotor_speeds(np.full((1, 4), MAMBO.hover_rotor_speed))
+    assert np.allclose(plant.rotor_speeds, MAMBO.hover_rotor_speed, rtol=1e-12)
+    assert np.all(np.isfinite(plant.state))
 
 
 def test_per_vehicle_parameters_and_mid_flight_changes():
