@@ -75,7 +75,6 @@ MODE_WRENCH = 0
 MODE_ROTOR_SPEEDS = 1
 MODE_IDEAL_WRENCH = 2
 
-_BISECTION_ITERS = 40
 
 
 def pack_params(p: QuadrotorParams, out: np.ndarray | None = None) -> np.ndarray:
@@ -123,6 +122,44 @@ def _feasible_interval(prm, scale_rp, scale_y, tr, ty):
 
 
 @nb.njit(**_JIT)
+def _rotor_bounds(prm, i, a, b):
+    """Rotor ``i``'s interval of collective thrust ``[lo0 + lo1 s, hi0 + hi1 s]`` when its
+    torque part is ``a + s b`` (requires ``A^-1[i, 0] != 0``)."""
+    fmin = prm[P_KF] * prm[P_NMIN] * prm[P_NMIN]
+    fmax = prm[P_KF] * prm[P_NMAX] * prm[P_NMAX]
+    c = prm[P_AINV + 4 * i]
+    if c > 0.0:
+        return (fmin - a) / c, -b / c, (fmax - a) / c, -b / c
+    return (fmax - a) / c, -b / c, (fmin - a) / c, -b / c
+
+
+@nb.njit(**_JIT)
+def _max_feasible_scale(prm, a, b):
+    """Largest ``s`` in [0, 1] for which rotor torque parts ``a + s b`` leave a non-empty
+    collective-thrust interval, assuming ``s = 0`` does. Closed form: every pair of rotor
+    bounds ``lo_i(s) <= hi_j(s)`` is linear in ``s``."""
+    fmin = prm[P_KF] * prm[P_NMIN] * prm[P_NMIN]
+    fmax = prm[P_KF] * prm[P_NMAX] * prm[P_NMAX]
+    s = 1.0
+    for i in range(4):
+        if prm[P_AINV + 4 * i] == 0.0:  # this rotor ignores the thrust: a + s b in the limits
+            if b[i] > 0.0:
+                s = min(s, (fmax - a[i]) / b[i])
+            elif b[i] < 0.0:
+                s = min(s, (fmin - a[i]) / b[i])
+            continue
+        lo0, lo1, _, _ = _rotor_bounds(prm, i, a[i], b[i])
+        for j in range(4):
+            if prm[P_AINV + 4 * j] == 0.0:
+                continue
+            _, _, hi0, hi1 = _rotor_bounds(prm, j, a[j], b[j])
+            slope = lo1 - hi1
+            if slope > 0.0:
+                s = min(s, (hi0 - lo0) / slope)
+    return max(s, 0.0)
+
+
+@nb.njit(**_JIT)
 def mix_wrench(prm, f, tx, ty_, tz, n_cmd_out, work):
     """Rotor speed commands for the wrench ``(f, tau)`` with the documented priority.
 
@@ -141,27 +178,13 @@ def mix_wrench(prm, f, tx, ty_, tz, n_cmd_out, work):
     if lo > hi:
         saturated = True
         lo0, hi0 = _feasible_interval(prm, 1.0, 0.0, tr, tyaw)
-        if lo0 <= hi0:
-            a, b = 0.0, 1.0  # largest yaw scale with a non-empty interval
-            for _ in range(_BISECTION_ITERS):
-                mid = 0.5 * (a + b)
-                l2, h2 = _feasible_interval(prm, 1.0, mid, tr, tyaw)
-                if l2 <= h2:
-                    a = mid
-                else:
-                    b = mid
-            s_y = a
-        else:
+        if lo0 <= hi0:  # roll/pitch fit: keep them, scale the yaw torque down
+            s_y = _max_feasible_scale(prm, tr, tyaw)
+        else:  # roll/pitch alone do not fit: drop yaw, scale roll/pitch down
             s_y = 0.0
-            a, b = 0.0, 1.0
-            for _ in range(_BISECTION_ITERS):
-                mid = 0.5 * (a + b)
-                l2, h2 = _feasible_interval(prm, mid, 0.0, tr, tyaw)
-                if l2 <= h2:
-                    a = mid
-                else:
-                    b = mid
-            s_rp = a
+            for i in range(4):
+                tyaw[i] = 0.0  # a = 0 for the roll/pitch scale below
+            s_rp = _max_feasible_scale(prm, tyaw, tr)
         lo, hi = _feasible_interval(prm, s_rp, s_y, tr, tyaw)
     if f < lo:
         f = lo

@@ -227,3 +227,38 @@ def test_bad_input_raises_clear_errors():
         Plant(MAMBO, 0)
     with pytest.raises(ValueError, match="substeps"):
         Plant(MAMBO, 1, substeps=0)
+
+
+def _feasible(p, tau, f_lo=None):
+    """Is there a collective thrust for which torque ``tau`` keeps every rotor in its limits?"""
+    Ainv = p.allocation_inverse
+    t = Ainv[:, 1:] @ tau
+    c = Ainv[:, 0]
+    lo = np.max((p.rotor_thrust_min - t) / c)
+    hi = np.min((p.rotor_thrust_max - t) / c)
+    return lo <= hi + 1e-15
+
+
+def test_mixer_keeps_the_largest_feasible_yaw_torque():
+    rng = np.random.default_rng(3)
+    p = MAMBO
+    n = 200
+    tau = rng.uniform(-1, 1, (n, 3)) * p.max_torque
+    plant = Plant(p, n)
+    out = plant.step_wrench(rng.uniform(0, p.max_thrust, n), tau)
+    applied = out.applied_wrench[:, 1:]
+    for k in range(n):
+        rp_fits = _feasible(p, np.array([tau[k, 0], tau[k, 1], 0.0]))
+        if _feasible(p, tau[k]):
+            assert np.allclose(applied[k], tau[k], rtol=1e-9, atol=1e-12)
+        elif rp_fits:
+            assert np.allclose(applied[k, :2], tau[k, :2], rtol=1e-9, atol=1e-12)
+            s = applied[k, 2] / tau[k, 2]
+            assert 0 <= s < 1
+            # maximal: a slightly larger yaw torque would not fit
+            assert not _feasible(p, np.array([tau[k, 0], tau[k, 1], (s + 1e-6) * tau[k, 2]]))
+        else:
+            assert abs(applied[k, 2]) < 1e-12
+            s = applied[k, 0] / tau[k, 0]
+            assert np.isclose(applied[k, 1], s * tau[k, 1], rtol=1e-9)
+            assert not _feasible(p, np.array([(s + 1e-6) * tau[k, 0], (s + 1e-6) * tau[k, 1], 0.0]))
