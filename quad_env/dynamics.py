@@ -431,7 +431,7 @@ def _step_serial(state, prm, cmd, mode, fe, te, dt, substeps, wrench_out, sat_ou
 
 
 # Below this many vehicles the thread pool costs more than it saves.
-PARALLEL_MIN_VEHICLES = 256
+PARALLEL_MIN_VEHICLES = 32  # measured break-even with the serial kernel: 8-16 vehicles
 
 
 class StepOutput(NamedTuple):

@@ -64,7 +64,7 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 _PJIT = dict(cache=True, nogil=True, error_model="numpy", parallel=True)
 # Below this many vehicles the OpenMP thread pool costs more than it saves (and it degrades
 # badly when another process holds a core): small batches run serial twins of the kernels.
-PARALLEL_MIN_VEHICLES = 256
+PARALLEL_MIN_VEHICLES = 32  # measured break-even with the serial kernel: 8-16 vehicles
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, the "g" of sensor data sheets (ranges quoted in g)
 
