@@ -219,6 +219,23 @@ def _cross(a, b, out):
 
 
 @nb.njit(inline="always", **_JIT)
+def _cross_rates(a, ad, add, b, bd, bdd, cd, cdd, t1, t2):
+    """First and second time derivatives of ``c = a x b`` into ``cd``, ``cdd``
+    (``t1``, ``t2``: 3-vector scratch)."""
+    _cross(ad, b, t1)
+    _cross(a, bd, t2)
+    for i in range(3):
+        cd[i] = t1[i] + t2[i]
+    _cross(add, b, t1)
+    _cross(ad, bd, t2)
+    for i in range(3):
+        cdd[i] = t1[i] + 2.0 * t2[i]
+    _cross(a, bdd, t1)
+    for i in range(3):
+        cdd[i] += t1[i]
+
+
+@nb.njit(inline="always", **_JIT)
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
@@ -435,17 +452,7 @@ def _analytic_rates(inp, g, a, sgn, Rd, wd, wdd, V):
             wd[i] = 0.0
             wdd[i] = 0.0
         return
-    _cross(ycd, z, t1)
-    _cross(yc, zd, t2)
-    for i in range(3):
-        qd[i] = t1[i] + t2[i]
-    _cross(ycdd, z, t1)
-    _cross(ycd, zd, t2)
-    for i in range(3):
-        qdd[i] = t1[i] + 2.0 * t2[i]
-    _cross(yc, zdd, t1)
-    for i in range(3):
-        qdd[i] += t1[i]
+    _cross_rates(yc, ycd, ycdd, z, zd, zdd, qd, qdd, t1, t2)
     x = V[26]
     xd = V[27]
     xdd = V[28]
@@ -458,17 +465,7 @@ def _analytic_rates(inp, g, a, sgn, Rd, wd, wdd, V):
     yd_ = V[30]
     ydd_ = V[31]
     _cross(z, x, y)
-    _cross(zd, x, t1)
-    _cross(z, xd, t2)
-    for i in range(3):
-        yd_[i] = t1[i] + t2[i]
-    _cross(zdd, x, t1)
-    _cross(zd, xd, t2)
-    for i in range(3):
-        ydd_[i] = t1[i] + 2.0 * t2[i]
-    _cross(z, xdd, t1)
-    for i in range(3):
-        ydd_[i] += t1[i]
+    _cross_rates(z, zd, zdd, x, xd, xdd, yd_, ydd_, t1, t2)
     # w = vee(R^T R_dot), w_dot = vee(skew(R^T R_ddot)); use the constructed columns
     wd[0] = _dot(z, yd_)
     wd[1] = _dot(x, zd)
