@@ -16,6 +16,12 @@ priority, rotor limits, the scenario's motor lag and IMU), and writes into ``--o
   revision, the seed, the versions of numpy, numba, gymnasium, the wall time;
 * ``fig2_jl_inv_bounds.png``, ``fig3_flip.png``, ``fig4_helix.png``, ``fig5_figure8.png``.
 
+Extra section (``run_learned``, ``--no-learned`` to skip): the shipped learned and residual
+policies (``policies.load_pretrained``) and the adaptive controller as their reference, flown
+through the Gymnasium environment on the helix and the figure-8, nominal and with the paper's
+uncertainties; it needs the ``train`` extra (torch, stable-baselines3) and says "skipped"
+without it.
+
 Runs (``plan``):
 
 * flip (the adaptive controller), 22 s;
@@ -115,6 +121,14 @@ LARGE_Z_RATIO = 10.0        # ... and 10x ours under m, J on that axis
 MASS_TOL = 0.05             # relative: final |m_hat - 0.093| <= 5 % of 0.093
 
 CSV_FMT = ".6e"
+
+#: Extra section: the shipped learned policies (``policies.load_pretrained``) beside the adaptive
+#: controller, all flown through the Gymnasium environment (``evaluate.compare.evaluate_one``)
+#: on the paper's tracks; ``(train.tracks name, condition)``.
+LEARNED_CASES = (("helix", "nominal"), ("helix", "uncertain"),
+                 ("figure8", "nominal"), ("figure8", "uncertain"))
+#: the controller flown through the same environment path, as the reference of that section
+LEARNED_REFERENCE = "adaptive"
 
 
 # ------------------------------------------------------------------------------------------
@@ -422,6 +436,130 @@ def _cache_store(path: Path, summary: dict, series: dict) -> None:
 
 
 # ------------------------------------------------------------------------------------------
+# extra section: learned and residual policies through the environment
+# ------------------------------------------------------------------------------------------
+def learned_fingerprint(names: list[str]) -> str:
+    """Hash of what a learned-section run depends on: every source file of ``quad_env``,
+    ``policies`` and ``train`` (the env, the residual wrapper, the track definitions), the
+    shipped model files of ``names``, and this module."""
+    from policies.pretrained import PRETRAINED_DIR
+
+    h = hashlib.sha256()
+    root = _root()
+    for pkg in ("quad_env", "policies", "train"):
+        for f in sorted((root / pkg).rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+    for n in names:
+        for f in sorted(Path(PRETRAINED_DIR).glob(f"{n}.*")):
+            if f.suffix in (".zip", ".json"):
+                h.update(f.name.encode())
+                h.update(f.read_bytes())
+    h.update(Path(__file__).read_bytes())
+    h.update(np.__version__.encode())
+    return h.hexdigest()
+
+
+def run_learned(durations: dict, seed: int, cache_dir: Path | None, log: Callable[[str], None],
+                names: list[str] | None = None, cases=LEARNED_CASES) -> dict:
+    """The extra section's runs: ``LEARNED_REFERENCE`` and every shipped learned policy (or
+    ``names``) on ``cases``, one episode each (env seed ``seed``), episodes capped at the run's
+    helix / figure-8 durations. Returns ``{"rows": [...], "skipped": None or the reason}``;
+    needs the ``train`` extra (torch, stable-baselines3) and is skipped without it. Each row is
+    cached in ``cache_dir`` (keyed by ``learned_fingerprint``), so an interrupted run resumes."""
+    try:
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+
+        from policies.pretrained import available
+    except ImportError as e:
+        return {"rows": [], "skipped": f"needs the train extra (torch, stable-baselines3): {e}"}
+    from evaluate.compare import _policy_factories, evaluate_one
+
+    names = list(available()) if names is None else list(names)
+    if not names:
+        return {"rows": [], "skipped": "no shipped learned policy (policies/pretrained is empty)"}
+    factories = _policy_factories([LEARNED_REFERENCE] + names, {})
+    fp = learned_fingerprint(names)
+    rows = []
+    total = len(cases) * len(factories)
+    t0 = time.perf_counter()
+    for track_name, cond in cases:
+        dur = float(durations[track_name])
+        for name, (factory, _att) in factories.items():
+            key = hashlib.sha256(json.dumps(dict(policy=name, track=track_name, cond=cond,
+                                                 seed=int(seed), duration=dur, code=fp),
+                                            sort_keys=True).encode()).hexdigest()[:24]
+            path = None if cache_dir is None else cache_dir / f"learned-{key}.json"
+            row = None
+            if path is not None and path.exists():
+                try:
+                    # results JSON stores non-finite numbers as null
+                    row = {k: (math.nan if v is None else v)
+                           for k, v in json.loads(path.read_text()).items()}
+                except (OSError, ValueError, AttributeError):
+                    row = None
+            hit = row is not None
+            if row is None:
+                row = evaluate_one(factory, track_name, cond, episodes=1, seed=int(seed),
+                                   duration=dur)
+                row = dict(policy=name, **{k: v for k, v in row.items()
+                                            if k != "per_episode_mse"})
+                if path is not None:
+                    write_json(path, _json_safe(row))
+            row["cache_key"] = key
+            row["cached"] = hit
+            rows.append(row)
+            status = ("crashed" if row["crash_rate"] > 0 else
+                      f"MSE {row['mse']:.4g} (x {row['mse_x']:.3g} y {row['mse_y']:.3g} "
+                      f"z {row['mse_z']:.3g})")
+            log(f"[paper] learned {len(rows):2d}/{total} {name:<13s} {track_name:<8s} {cond:<9s} "
+                f"{'cached' if hit else 'flown '} {status}  [elapsed "
+                f"{time.perf_counter() - t0:6.1f} s]")
+    return {"rows": rows, "skipped": None}
+
+
+def format_learned(section: dict, durations: dict) -> str:
+    """Markdown of the extra section (learned and residual policies)."""
+    L = ["## Learned and residual policies (extra)", ""]
+    if section.get("skipped"):
+        L += [f"Skipped: {section['skipped']}. Install with `pip install torch==2.13.0 && "
+              "pip install -e \".[train]\"` to add these rows.", ""]
+        return "\n".join(L)
+    L.append(f"Flown through the Gymnasium environment (`gym.make`, the policy's own observation "
+             f"and action path; one episode, the helix {durations['helix']:g} s and the figure-8 "
+             f"{durations['figure8']:g} s long, MSE over t >= {T_START:g} s). "
+             f"`{LEARNED_REFERENCE}` is the adaptive controller on the same path, the reference "
+             "for these rows. It follows the table above's `policies.simulate.fly` run to "
+             "about 1e-9 m until the controller first saturates (the helix and figure-8 "
+             "starts); from there the numbers differ, because the environment clips each "
+             "component of the normalized action to [-1, 1] where `fly` hands the wrench to "
+             "the mixer after its own yaw limit. The learned models are the shipped ones "
+             "(`policies.load_pretrained`), trained on `quad_env/RandomTrack-v0`, never on these "
+             "tracks; `python -m evaluate compare` has the same policies over 10 seeds and the "
+             "randomized condition.")
+    L.append("")
+    L.append("| policy | track | condition | X | Y | Z | sum | vs adaptive | final error (m) | note |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    ref = {(r["track"], r["condition"]): r for r in section["rows"]
+           if r["policy"] == LEARNED_REFERENCE}
+    for r in section["rows"]:
+        crashed = r["crash_rate"] > 0
+        cells = ["crashed"] * 3 + ["-"] if crashed else \
+            [_fmt(r["mse_x"]), _fmt(r["mse_y"]), _fmt(r["mse_z"]), _fmt(r["mse"])]
+        b = ref.get((r["track"], r["condition"]))
+        rel = "-"
+        if b is not None and r["policy"] != LEARNED_REFERENCE and not crashed \
+                and b["crash_rate"] == 0 and b["mse"] > 0:
+            rel = f"{100.0 * (r['mse'] / b['mse'] - 1.0):+.1f} %"
+        note = "crashed (terminated before the time limit)" if crashed else ""
+        L.append(f"| {r['policy']} | {r['track']} | {r['condition']} | " + " | ".join(cells)
+                 + f" | {rel} | {_fmt(r['final_error'])} | {note} |")
+    L.append("")
+    return "\n".join(L)
+
+
+# ------------------------------------------------------------------------------------------
 # tables and claims
 # ------------------------------------------------------------------------------------------
 def _mse_row(S: dict) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -654,7 +792,7 @@ def _window_text(quick: bool, durations: dict) -> str:
 
 
 def format_markdown(rows: list[dict], f8rows: list[dict], flip: dict, claims: list[dict],
-                    meta: dict, fig2: dict) -> str:
+                    meta: dict, fig2: dict, learned: str = "") -> str:
     quick = meta["quick"]
     d = meta["durations"]
     L: list[str] = []
@@ -745,6 +883,8 @@ def format_markdown(rows: list[dict], f8rows: list[dict], flip: dict, claims: li
                  f"{r['saturated_fraction']:.1%} | {r['rpm_max']:.0f} | {r['m_hat_final']:.4f} "
                  f"| {'; '.join(note)} |")
     L.append("")
+    if learned:
+        L.append(learned)
     # ---- flip
     L.append("## 360 degree flip (paper section 6.2), ours")
     L.append("")
@@ -889,10 +1029,11 @@ def _json_safe(o):
 
 
 def run_paper(out: str | Path = "results/paper", seed: int = 0, quick: bool = False, *,
-              figures: bool = True, use_cache: bool = True,
+              figures: bool = True, use_cache: bool = True, learned: bool = True,
               log: Callable[[str], None] | None = None) -> dict:
     """Run everything and write the outputs into ``out``; returns the results dict (what
-    ``results.json`` holds, non-finite floats as in Python)."""
+    ``results.json`` holds, non-finite floats as in Python). ``learned``: add the extra
+    section of the shipped learned policies (``run_learned``; skipped without torch)."""
     import numba
 
     if log is None:
@@ -943,6 +1084,13 @@ def run_paper(out: str | Path = "results/paper", seed: int = 0, quick: bool = Fa
     finally:
         numba.set_num_threads(prev_threads)
 
+    if learned:
+        learned_section = run_learned(durations, seed, cache_dir if use_cache else None, log)
+        if learned_section["skipped"]:
+            log(f"[paper] learned-policy rows skipped: {learned_section['skipped']}")
+    else:
+        learned_section = {"rows": [], "skipped": "not requested (--no-learned)"}
+
     rows = _helix_rows(summaries)
     f8rows = _fig8_rows(summaries)
     claims = check_claims(summaries)
@@ -975,7 +1123,8 @@ def run_paper(out: str | Path = "results/paper", seed: int = 0, quick: bool = Fa
         gains.setdefault(S["gains"], []).append(name)
     meta = dict(quick=quick, seed=int(seed), durations=durations, git=git_revision(),
                 figures=fig_files, gains=gains, differences=differences(summaries, flip))
-    md = format_markdown(rows, f8rows, flip, claims, meta, fig2)
+    md = format_markdown(rows, f8rows, flip, claims, meta, fig2,
+                         learned=format_learned(learned_section, durations))
     csv_text = format_csv(rows + f8rows)
     wall = time.perf_counter() - t0
     results = dict(
@@ -988,13 +1137,14 @@ def run_paper(out: str | Path = "results/paper", seed: int = 0, quick: bool = Fa
         runs={k: dict(summary=v, cache_key=keys[k], cached=cached[k])
               for k, v in summaries.items()},
         figures=fig_files, wall_time_s=wall, differences=meta["differences"],
+        learned=learned_section,
     )
     write_text(out / "table2.md", md)
     write_text(out / "table2.csv", csv_text)
     write_json(out / "results.json", _json_safe(results))
     if use_cache and cache_dir.is_dir():  # drop entries of older code / configurations
-        live = set(keys.values())
-        for f in cache_dir.glob("*.npz"):
+        live = set(keys.values()) | {f"learned-{r['cache_key']}" for r in learned_section["rows"]}
+        for f in [*cache_dir.glob("*.npz"), *cache_dir.glob("learned-*.json")]:
             if f.stem not in live:
                 try:
                     f.unlink()
@@ -1038,12 +1188,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-cache", action="store_true",
                    help="fly every run again (ignore and do not write DIR/.cache)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--no-learned", action="store_true",
+                   help="skip the extra rows of the shipped learned and residual policies")
 
 
 def main_from_args(args: argparse.Namespace) -> int:
     try:
         res = run_paper(args.out, seed=args.seed, quick=args.quick,
-                        figures=not args.no_figures, use_cache=not args.no_cache)
+                        figures=not args.no_figures, use_cache=not args.no_cache,
+                        learned=not args.no_learned)
     except KeyboardInterrupt:
         print(f"\n[paper] interrupted: no output file is half-written; finished runs are cached "
               f"in {Path(args.out) / '.cache'}, run the same command again to resume",

@@ -129,7 +129,8 @@ def test_flip_turns_once(quick):
 # ---- determinism, cache, interruption --------------------------------------------------------
 def test_same_seed_gives_identical_csv(quick, tmp_path):
     out, _ = quick
-    paper.run_paper(tmp_path, seed=0, quick=True, figures=False, use_cache=False, log=_silent)
+    paper.run_paper(tmp_path, seed=0, quick=True, figures=False, use_cache=False, learned=False,
+                    log=_silent)
     assert (tmp_path / "table2.csv").read_bytes() == (out / "table2.csv").read_bytes()
     assert not (tmp_path / ".cache").exists()
 
@@ -139,6 +140,7 @@ def test_rerun_reuses_the_cache(quick):
     before = (out / "table2.csv").read_bytes()
     res = paper.run_paper(out, seed=0, quick=True, figures=False, log=_silent)
     assert all(r["cached"] for r in res["runs"].values())
+    assert all(r["cached"] for r in res["learned"]["rows"])
     assert (out / "table2.csv").read_bytes() == before
 
 
@@ -154,7 +156,7 @@ def test_interrupt_leaves_no_partial_file_and_resumes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(paper, "execute", interrupted)
     args = paper.argparse.Namespace(out=str(tmp_path), seed=0, quick=True, no_cache=False,
-                                    no_figures=True)
+                                    no_figures=True, no_learned=True)
     assert paper.main_from_args(args) == 130
     files = sorted(p.name for p in tmp_path.rglob("*") if p.is_file())
     assert len(files) == 2 and all(f.endswith(".npz") for f in files)  # two finished runs
@@ -164,6 +166,46 @@ def test_interrupt_leaves_no_partial_file_and_resumes(tmp_path, monkeypatch):
     fp = paper.code_fingerprint()
     for spec in specs:
         assert (tmp_path / ".cache" / f"{paper.run_key(spec, 0, fp)}.npz").is_file()
+
+
+# ---- extra section: the shipped learned and residual policies ------------------------------
+def test_learned_section_flies_every_shipped_policy_on_the_paper_tracks(quick):
+    pytest.importorskip("torch")
+    pytest.importorskip("stable_baselines3")
+    from policies.pretrained import available
+
+    out, res = quick
+    sec = res["learned"]
+    assert sec["skipped"] is None
+    names = [paper.LEARNED_REFERENCE, *available()]
+    assert {(r["policy"], r["track"], r["condition"]) for r in sec["rows"]} == {
+        (n, t, c) for n in names for t, c in paper.LEARNED_CASES}
+    for r in sec["rows"]:
+        assert 0.0 <= r["crash_rate"] <= 1.0
+        assert r["crash_rate"] > 0 or math.isfinite(r["mse"]), r
+    md = (out / "table2.md").read_text()
+    assert "## Learned and residual policies (extra)" in md
+    for n in names:
+        assert f"| {n} | figure8 | uncertain |" in md
+    # The env-flown adaptive controller is the same closed loop as the table's fly() run up to
+    # the action clipping at saturation: same order of magnitude on the nominal helix.
+    env_row = next(r for r in sec["rows"] if r["policy"] == paper.LEARNED_REFERENCE
+                   and (r["track"], r["condition"]) == ("helix", "nominal"))
+    fly_row = next(r for r in res["table2"] if r["controller"] == "adaptive"
+                   and r["condition"] == "none")
+    assert env_row["crash_rate"] == 0
+    assert 0.5 < env_row["mse"] / fly_row["mse_sum"] < 2.0
+
+
+def test_learned_section_is_skipped_without_torch(monkeypatch, tmp_path):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "torch", None)  # makes ``import torch`` fail
+    sec = paper.run_learned(paper.QUICK_DURATIONS, 0, tmp_path, _silent)
+    assert sec["rows"] == [] and "train extra" in sec["skipped"]
+    md = paper.format_learned(sec, paper.QUICK_DURATIONS)
+    assert "Skipped" in md and "pip install" in md
+    assert not any(tmp_path.iterdir())
 
 
 def test_command_line_has_the_paper_subcommand(capsys):
