@@ -37,8 +37,8 @@ CONDITIONS = ("nominal", "uncertain", "randomized")
 
 #: ``randomize`` of the "randomized" condition: mass and inertia drawn from the training ranges
 #: (``Randomization`` defaults: mass x0.8-1.5, inertia x0.7-60), nothing else (no motor-constant
-#: change, no mid-flight events, no initial-state offsets; the motor lag is fixed at 1 ms, the
-#: physics step, the shortest the env's randomization accepts: practically no lag).
+#: change, no mid-flight events, no initial-state offsets; the motor lag is fixed at 1 ms,
+#: practically none, kept at that value so that results stay comparable with earlier runs).
 RANDOMIZED_MASS_INERTIA = {
     "motor_constant": (1.0, 1.0),
     "motor_time_constant": (0.001, 0.001),

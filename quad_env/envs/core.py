@@ -92,9 +92,8 @@ class Randomization:
         inertia_spread: per-axis relative jitter, in [0, 1).
         motor_constant: range of the scale of the rotor constants ``k_f`` and ``k_tau``
             (scaled together, so the allocation matrix is unchanged).
-        motor_time_constant: range of the motor lag (s), uniform; it must not reach below the
-            physics step (the plant's RK4 integrates the lag explicitly and diverges for lags
-            much shorter than its step), checked by the environment.
+        motor_time_constant: range of the motor lag (s), uniform, >= 0 (the plant integrates
+            the lag exactly, so any lag is stable, however short next to the physics step).
         min_thrust_to_weight: lower bound kept by the mass cap, > 1.
         event_probability: share of episodes with a mid-flight parameter change.
         event_time: range of its time (s).
@@ -366,20 +365,6 @@ class EnvConfig:
         self.randomization = Randomization.from_any(sc.randomize if randomize is None else randomize)
         if self.randomization is not None:
             self.randomization.check_airframe(self.nominal_params)
-        h = 1.0 / sim_freq
-        lags = [("the airframe's motor_time_constant", self.nominal_params.motor_time_constant)]
-        lags += [(f"event at {e.time} s motor_time_constant", e.motor_time_constant)
-                 for e in sc.events if e.motor_time_constant is not None]
-        if self.randomization is not None:
-            lo = self.randomization.motor_time_constant[0]
-            if lo < h:
-                raise ValueError(f"randomization motor_time_constant range starts at {lo} s, "
-                                 f"below the physics step {h} s (the plant's explicit RK4 "
-                                 f"diverges for such short lags)")
-        for what, tau in lags:
-            if 0.0 < tau < h:
-                raise ValueError(f"{what} = {tau} s is positive but below the physics step "
-                                 f"{h} s: use 0 (static motors) or at least {h} s")
         # ---- task ----
         weights = dict(DEFAULT_REWARD_WEIGHTS)
         if reward_weights is not None:

@@ -509,7 +509,19 @@ def test_rates_and_trajectory_objects():
     h = env.wrench_to_action(env.nominal_params.weight, np.zeros(3))
     _, r, _, _, info = env.step(h)
     assert info["time"] == pytest.approx(0.01) and info["reward_terms"]["alive"] == 0.0
-    with pytest.raises(ValueError, match="physics step"):
-        QuadrotorEnv(motor_lag=1e-4)
-    with pytest.raises(ValueError, match="physics step"):
-        QuadrotorEnv(randomize={"motor_time_constant": (0.0, 0.02)})
+
+
+def test_motor_lag_shorter_than_the_physics_step_is_accepted_and_stable():
+    # the plant integrates the first-order lag exactly: no lower bound on the time constant
+    only_lag = {"motor_time_constant": (0.0, 1e-4), "mass": (1.0, 1.0), "inertia": (1.0, 1.0),
+                "inertia_spread": 0.0, "motor_constant": (1.0, 1.0), "event_probability": 0.0,
+                "position_offset": 0.0, "velocity_offset": 0.0, "attitude_offset": 0.0,
+                "body_rate_offset": 0.0}
+    for kw in ({"motor_lag": 1e-5}, {"randomize": only_lag}):
+        env = QuadrotorEnv("hover", **kw)
+        env.reset(seed=1)
+        h = env.wrench_to_action(env.nominal_params.weight, np.zeros(3))
+        for _ in range(400):
+            obs, _, term, _, info = env.step(h)
+        assert not term and np.all(np.isfinite(obs))
+        assert np.linalg.norm(info["state"]["velocity"]) < 1.0
