@@ -120,7 +120,8 @@ def _compose(meta: dict, model, env, normalize):
         base = make_base(residual, env)
         return ResidualPolicy(base, model, scale=meta.get("residual_scale", 0.1),
                               include_estimates=bool(meta.get("include_estimates", False)),
-                              nominal=_env_attr(env, "nominal_params"), normalize=normalize)
+                              nominal=_env_attr(env, "nominal_params"), normalize=normalize,
+                              gate=meta.get("residual_gate"))
     return LearnedPolicy(model, normalize, obs_dim=meta.get("env_obs_dim"))
 
 
@@ -183,5 +184,6 @@ def load_run(run_dir: str | Path, env, *, best: bool = False, device: str = "cpu
         with open(folder / "vecnormalize.pkl", "rb") as fh:
             normalize = ObsNormalizer.from_vecnormalize(pickle.load(fh))
     meta = {"residual": cfg.get("residual"), "residual_scale": cfg.get("residual_scale", 0.1),
-            "include_estimates": cfg.get("include_estimates", False)}
+            "include_estimates": cfg.get("include_estimates", False),
+            "residual_gate": cfg.get("residual_gate")}
     return _compose(meta, model, env, normalize)

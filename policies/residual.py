@@ -3,7 +3,7 @@
 The learner acts with a *residual* ``a_res`` in ``[-1, 1]^4``; the action sent to the
 environment is
 
-    a = clip(a_base(obs) + scale * a_res, -1, 1)
+    a = clip(a_base(obs) + g(obs) * scale * a_res, -1, 1)
 
 where ``a_base`` is the base controller's normalized action (any policy of ``policies.make``,
 by registry name, or any object with the ``predict`` protocol). The learner observes the
@@ -11,6 +11,17 @@ environment's observation followed by the base action (4 floats, clipped to ``[-
 optionally, the base controller's parameter estimates (``log(m_hat / m_nominal)`` and
 ``log(diag(J_hat) / diag(J_nominal))``, 4 floats). A residual of zero reproduces the base
 controller exactly.
+
+``g(obs)`` is 1 unless a ``gate = (r_p, r_v)`` is given (m, m/s); then
+
+    g = min(1, |p - p_ref| / r_p + |v - p_ref_dot| / r_v)
+
+from the observation's first six entries (quad_env's layout: position error, velocity error).
+The gated residual fades out as the vehicle nears its reference, so that close to it the closed
+loop is the base controller's (with its stability proof) and the learner only reshapes large
+transients (a start with a velocity step, a parameter jump). Without a gate a learned residual
+is never exactly zero: a bias of a few hundredths of the torque range already costs centimetres
+of steady tracking error, a difference too small for the return to resolve.
 
 * ``ResidualEnv(env, base="adaptive", scale=0.1)``: single-env ``gymnasium.Wrapper``.
 * ``ResidualVectorEnv(vec_env, base="adaptive", scale=0.1)``: ``gymnasium.vector.VectorWrapper``
@@ -50,6 +61,19 @@ DEFAULT_SCALE = 0.1
 ESTIMATE_DIM = 4
 #: Bound of the (log-ratio) estimate features.
 ESTIMATE_BOUND = 10.0
+
+
+def _gate_radii(gate) -> np.ndarray | None:
+    if gate is None:
+        return None
+    try:
+        g = np.asarray(gate, dtype=np.float64)
+    except (TypeError, ValueError):
+        g = np.full(1, np.nan)
+    if g.shape != (2,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
+        raise ValueError(f"gate must be None or (position radius m, velocity radius m/s), both "
+                         f"> 0, got {gate!r}")
+    return g
 
 
 def make_base(base: Any, env: Any) -> Any:
@@ -116,9 +140,12 @@ def _nominal(env: Any):
 class _Residual:
     """The arithmetic shared by the wrappers and ``ResidualPolicy``."""
 
-    def _setup(self, base: Any, scale, act_dim: int, include_estimates: bool, nominal) -> None:
+    def _setup(self, base: Any, scale, act_dim: int, include_estimates: bool, nominal,
+               gate=None) -> None:
         self.base = base
         self.scale = _scale_vector(scale, act_dim)
+        self.gate = _gate_radii(gate)
+        self._gate_now: np.ndarray | None = None
         self.act_dim = act_dim
         self.include_estimates = bool(include_estimates)
         if self.include_estimates:
@@ -147,6 +174,18 @@ class _Residual:
         feats = np.nan_to_num(feats, nan=0.0, posinf=ESTIMATE_BOUND, neginf=-ESTIMATE_BOUND)
         return np.clip(feats, -ESTIMATE_BOUND, ESTIMATE_BOUND)
 
+    def _gate_factor(self, obs: np.ndarray) -> np.ndarray | None:
+        """``g(obs)`` per row, shape (n, 1); None without a gate."""
+        if self.gate is None:
+            return None
+        o = np.asarray(obs, dtype=np.float64)
+        if o.shape[1] < 6:
+            raise ValueError("a residual gate needs quad_env's observation layout (position "
+                             "error, velocity error first)")
+        g = (np.linalg.norm(o[:, 0:3], axis=1) / self.gate[0]
+             + np.linalg.norm(o[:, 3:6], axis=1) / self.gate[1])
+        return np.minimum(1.0, g)[:, None]
+
     def _augment(self, obs: np.ndarray, base_action: np.ndarray, state) -> np.ndarray:
         parts = [np.asarray(obs, dtype=np.float32),
                  np.clip(base_action, -1.0, 1.0).astype(np.float32)]
@@ -154,9 +193,10 @@ class _Residual:
             parts.append(self._estimates(state, obs.shape[0]).astype(np.float32))
         return np.concatenate(parts, axis=1)
 
-    def _apply(self, base_action: np.ndarray, residual: np.ndarray) -> np.ndarray:
-        """``clip(base + scale * residual, -1, 1)`` in the base action's dtype (a zero residual
-        gives back exactly the clipped base action)."""
+    def _apply(self, base_action: np.ndarray, residual: np.ndarray,
+               gate: np.ndarray | None = None) -> np.ndarray:
+        """``clip(base + gate * scale * residual, -1, 1)`` in the base action's dtype (a zero
+        residual gives back exactly the clipped base action)."""
         residual = np.asarray(residual)
         if residual.shape != base_action.shape:
             raise ValueError(f"residual action must have shape {base_action.shape[1:]} per env, "
@@ -164,6 +204,8 @@ class _Residual:
         if not np.all(np.isfinite(residual)):
             raise ValueError("residual action contains NaN or inf")
         res = np.clip(residual.astype(np.float64), -1.0, 1.0) * self.scale
+        if gate is not None:
+            res = res * gate
         dtype = base_action.dtype if np.issubdtype(base_action.dtype, np.floating) else np.float32
         return np.clip(base_action + res.astype(dtype), -1.0, 1.0).astype(dtype, copy=False)
 
@@ -179,15 +221,18 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
         base: registry name (``"adaptive"``, ``"lee"``, ...) or a predict-protocol policy.
         scale: residual scale, a number or one per action component.
         include_estimates: append the base controller's mass/inertia estimate features.
+        gate: None, or ``(r_p, r_v)`` (m, m/s): fade the residual out near the reference (see
+            the module docstring).
     """
 
     def __init__(self, env: gym.Env, base: Any = "adaptive", scale=DEFAULT_SCALE,
-                 include_estimates: bool = False) -> None:
+                 include_estimates: bool = False, gate=None) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, base=base, scale=scale,
-                                                 include_estimates=include_estimates)
+                                                 include_estimates=include_estimates, gate=gate)
         gym.Wrapper.__init__(self, env)
         space = _action_box(env.action_space)
-        self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env))
+        self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env),
+                    gate)
         self.observation_space = residual_observation_space(env.observation_space, self.act_dim,
                                                             self.include_estimates)
         self.action_space = gym.spaces.Box(-1.0, 1.0, space.shape, dtype=np.float32)
@@ -201,13 +246,15 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
     def _observe(self, obs, start: bool) -> np.ndarray:
         ob = np.asarray(obs)[None]
         self._base_action, self._state = self._base_predict(ob, self._state, np.array([start]))
+        self._gate_now = self._gate_factor(ob)
         return self._augment(ob, self._base_action, self._state)[0]
 
     def step(self, action):
         if self._base_action is None:
             raise RuntimeError("call reset() before step()")
         res = np.asarray(action)
-        applied = self._apply(self._base_action, res.reshape(1, -1) if res.ndim == 1 else res)
+        applied = self._apply(self._base_action, res.reshape(1, -1) if res.ndim == 1 else res,
+                              self._gate_now)
         base_action = self._base_action[0]
         obs, reward, terminated, truncated, info = self.env.step(applied[0])
         info = dict(info)
@@ -238,10 +285,11 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
     """
 
     def __init__(self, env: gym.vector.VectorEnv, base: Any = "adaptive", scale=DEFAULT_SCALE,
-                 include_estimates: bool = False) -> None:
+                 include_estimates: bool = False, gate=None) -> None:
         gym.vector.VectorWrapper.__init__(self, env)
         space = _action_box(env.single_action_space)
-        self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env))
+        self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env),
+                    gate)
         self.single_observation_space = residual_observation_space(
             env.single_observation_space, self.act_dim, self.include_estimates)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
@@ -263,12 +311,14 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
         if self._mode == gym.vector.AutoresetMode.NEXT_STEP:
             self._prev_done = self._prev_done & ~start
         self._base_action, self._state = self._base_predict(np.asarray(obs), self._state, start)
+        self._gate_now = self._gate_factor(np.asarray(obs))
         return self._augment(np.asarray(obs), self._base_action, self._state), info
 
     def step(self, actions):
         if self._base_action is None:
             raise RuntimeError("call reset() before step()")
-        applied = self._apply(self._base_action, np.asarray(actions).reshape(self._base_action.shape))
+        applied = self._apply(self._base_action, np.asarray(actions).reshape(self._base_action.shape),
+                              self._gate_now)
         obs, rewards, terminations, truncations, infos = self.env.step(applied)
         obs = np.asarray(obs)
         done = np.logical_or(terminations, truncations)
@@ -283,6 +333,7 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
         else:
             start = np.zeros(self.num_envs, dtype=bool)
         self._base_action, self._state = self._base_predict(obs, self._state, start)
+        self._gate_now = self._gate_factor(obs)
         return (self._augment(obs, self._base_action, self._state), rewards, terminations,
                 truncations, infos)
 
@@ -314,7 +365,7 @@ class ResidualPolicy(_Residual):
     memory in ``state``, reset where ``episode_start`` is True), builds the residual
     observation exactly as the training wrappers do, normalizes it with ``normalize`` (the
     training run's observation statistics, if any), asks ``model.predict`` for the residual and
-    returns ``clip(base + scale * residual, -1, 1)``.
+    returns ``clip(base + gate * scale * residual, -1, 1)``.
 
     Args:
         base: a predict-protocol policy (use ``make_base(name, env)`` for a registry name).
@@ -324,12 +375,13 @@ class ResidualPolicy(_Residual):
         include_estimates: as in training.
         nominal: the env's ``nominal_params`` (needed with ``include_estimates``).
         normalize: ``obs -> normalized obs`` applied before ``model`` (or None).
+        gate: the training run's gate (None or ``(r_p, r_v)``).
     """
 
     def __init__(self, base: Any, model: Any, scale=DEFAULT_SCALE, include_estimates: bool = False,
                  nominal=None, normalize: Callable[[np.ndarray], np.ndarray] | None = None,
-                 act_dim: int = 4) -> None:
-        self._setup(base, scale, act_dim, include_estimates, nominal)
+                 act_dim: int = 4, gate=None) -> None:
+        self._setup(base, scale, act_dim, include_estimates, nominal, gate)
         self.model = model
         self.normalize = normalize
 
@@ -352,7 +404,8 @@ class ResidualPolicy(_Residual):
         episode_start = np.asarray(episode_start, dtype=bool).reshape(n)
         base_action, state = self._base_predict(obs, state, episode_start)
         aug = self._augment(obs, base_action, state)
-        applied = self._apply(base_action, self._residual(aug, deterministic))
+        applied = self._apply(base_action, self._residual(aug, deterministic),
+                              self._gate_factor(obs))
         return (applied[0] if single else applied), state
 
     def diagnostics(self, state):

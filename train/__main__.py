@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
                    help="override a training env keyword argument (YAML value), repeatable")
     p.add_argument("--residual-scale", type=float, default=None, help="residual action scale")
+    p.add_argument("--residual-gate", type=float, nargs=2, default=None, metavar=("R_P", "R_V"),
+                   help="fade the residual out near the reference: gate min(1, |p_err|/R_P + "
+                        "|v_err|/R_V) (m, m/s)")
     p.add_argument("--include-estimates", action=argparse.BooleanOptionalAction, default=None,
                    help="append the base controller's mass/inertia estimates to the observation")
     p.add_argument("--checkpoint-freq", type=lambda s: int(float(s)), default=None,
@@ -91,6 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     overrides = {
         "timesteps": args.timesteps, "n_envs": args.n_envs, "seed": args.seed, "out": args.out,
         "residual_scale": args.residual_scale, "include_estimates": args.include_estimates,
+        "residual_gate": list(args.residual_gate) if args.residual_gate else None,
         "checkpoint_freq": args.checkpoint_freq, "eval_freq": args.eval_freq,
         "eval_episodes": args.eval_episodes, "max_wall_time": args.max_wall_time,
         "threads": args.threads, "device": args.device, "verbose": args.verbose,

@@ -36,7 +36,7 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 #: Keys of a hyperparameter entry that are not algorithm constructor arguments.
 META_KEYS = (
     "n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eval_env_kwargs",
-    "residual_scale", "include_estimates", "eval_freq", "eval_tracks", "checkpoint_freq",
+    "residual_scale", "include_estimates", "residual_gate", "eval_freq", "eval_tracks", "checkpoint_freq",
     "frame_stack", "callback", "env_wrapper", "vec_env_wrapper", "normalize_kwargs",
 )
 
@@ -60,6 +60,7 @@ class TrainConfig:
     eval_env_kwargs: dict = field(default_factory=dict)
     residual_scale: float | list = 0.1
     include_estimates: bool = False
+    residual_gate: list | None = None  # (m, m/s): fade the residual out near the reference
     eval_tracks: list = field(default_factory=lambda: ["figure8-uncertain"])
     eval_freq: int = 200_000  # env steps (all envs together) between evaluations; 0 = never
     eval_episodes: int = 4  # episodes (seeds) on the randomized eval tracks; 1 on the others
@@ -187,6 +188,9 @@ def build_config(*, algo: str, env_id: str, residual: str | None = None,
         cfg.residual_scale = hp.pop("residual_scale")
     if "include_estimates" in hp:
         cfg.include_estimates = bool(hp.pop("include_estimates"))
+    if "residual_gate" in hp:
+        g = hp.pop("residual_gate")
+        cfg.residual_gate = None if g is None else [float(x) for x in g]
     if "eval_tracks" in hp:
         cfg.eval_tracks = list(hp.pop("eval_tracks"))
     for k in ("eval_freq", "checkpoint_freq"):

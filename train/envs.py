@@ -27,7 +27,8 @@ def register_envs(env_id: str) -> None:
 
 def make_gym_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *,
                  residual: str | Any | None = None, residual_scale=0.1,
-                 include_estimates: bool = False, autoreset_mode=SAME_STEP) -> gym.vector.VectorEnv:
+                 include_estimates: bool = False, autoreset_mode=SAME_STEP,
+                 residual_gate=None) -> gym.vector.VectorEnv:
     """The natively batched vector env (SAME_STEP autoreset by default), with the residual
     wrapper when ``residual`` names a base controller."""
     register_envs(env_id)
@@ -43,19 +44,21 @@ def make_gym_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *,
         from policies.residual import ResidualVectorEnv
 
         env = ResidualVectorEnv(env, base=residual, scale=residual_scale,
-                                include_estimates=include_estimates)
+                                include_estimates=include_estimates, gate=residual_gate)
     return env
 
 
 def make_single(env_id: str, env_kwargs: dict | None = None, *, residual=None,
-                residual_scale=0.1, include_estimates: bool = False) -> gym.Env:
+                residual_scale=0.1, include_estimates: bool = False,
+                residual_gate=None) -> gym.Env:
     """One env through ``gym.make`` (with the residual wrapper when asked)."""
     register_envs(env_id)
     env = gym.make(env_id, **dict(env_kwargs or {}))
     if residual is not None:
         from policies.residual import ResidualEnv
 
-        env = ResidualEnv(env, base=residual, scale=residual_scale, include_estimates=include_estimates)
+        env = ResidualEnv(env, base=residual, scale=residual_scale,
+                          include_estimates=include_estimates, gate=residual_gate)
     return env
 
 
@@ -78,7 +81,7 @@ EVAL_INFO_KEYS = ("position_error", "time", "applied_wrench")
 def make_sb3_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *, residual=None,
                  residual_scale=0.1, include_estimates: bool = False, seed: int | None = None,
                  normalize: dict | None = None, training: bool = True, gamma: float = 0.99,
-                 info_keys=()):
+                 info_keys=(), residual_gate=None):
     """SB3 ``VecEnv`` for training or evaluation: native vector env -> (residual) -> adapter ->
     (``VecNormalize`` with ``normalize`` kwargs; ``training=False`` freezes the statistics and
     returns raw rewards). A ``VecMonitor`` records episode returns and lengths."""
@@ -86,7 +89,8 @@ def make_sb3_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *, re
 
     venv = VecMonitor(to_sb3(make_gym_vec(env_id, n_envs, env_kwargs, residual=residual,
                                           residual_scale=residual_scale,
-                                          include_estimates=include_estimates), info_keys))
+                                          include_estimates=include_estimates,
+                                          residual_gate=residual_gate), info_keys))
     if seed is not None:
         venv.seed(seed)
     if normalize is not None:

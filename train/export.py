@@ -61,6 +61,7 @@ def export(run_dir: str | Path, name: str, *, dest: str | Path | None = None, be
         "residual": cfg.residual,
         "residual_scale": cfg.residual_scale,
         "include_estimates": cfg.include_estimates,
+        "residual_gate": cfg.residual_gate,
         "action_type": action_type,
         "env_obs_dim": obs_dim,
         "obs_normalization": norm,

@@ -76,15 +76,26 @@ def test_zero_residual_reproduces_base_single_toy():
             break
 
 
-def test_residual_policy_matches_wrapper_toy():
+def _gate(obs, gate):
+    """The gate of the residual module, written out: min(1, |p_err|/r_p + |v_err|/r_v)."""
+    if gate is None:
+        return np.ones((obs.shape[0], 1))
+    o = np.asarray(obs, dtype=np.float64)
+    return np.minimum(1.0, np.linalg.norm(o[:, :3], axis=1) / gate[0]
+                      + np.linalg.norm(o[:, 3:6], axis=1) / gate[1])[:, None]
+
+
+@pytest.mark.parametrize("gate", [None, (0.5, 1.0)])
+def test_residual_policy_matches_wrapper_toy(gate):
     """The composed ResidualPolicy acting on raw observations applies exactly the actions the
-    wrapper applies for the same residual model."""
+    wrapper applies for the same residual model (with and without a gate)."""
     mode = AutoresetMode.SAME_STEP
-    venv = ResidualVectorEnv(_toy_vec(mode), base=ToyPID(), scale=0.3, include_estimates=True)
+    venv = ResidualVectorEnv(_toy_vec(mode), base=ToyPID(), scale=0.3, include_estimates=True,
+                             gate=gate)
     model = LinearModel(venv.single_observation_space.shape[0])
     norm = lambda x: x * 0.5  # noqa: E731  (a stand-in for observation normalization)
     pol = ResidualPolicy(ToyPID(), model, scale=0.3, include_estimates=True,
-                         nominal=ToyEnv.nominal_params, normalize=norm)
+                         nominal=ToyEnv.nominal_params, normalize=norm, gate=gate)
     raw = _toy_vec(mode)
     obs_w, _ = venv.reset(seed=1)
     obs_r, _ = raw.reset(seed=1)
@@ -92,7 +103,8 @@ def test_residual_policy_matches_wrapper_toy():
     for _ in range(70):
         res, _ = model.predict(norm(obs_w))
         applied_p, state = pol.predict(obs_r, state, start)
-        expected = np.clip(np.clip(obs_w[:, 10:14], -1, 1) + 0.3 * res, -1, 1)
+        expected = np.clip(np.clip(obs_w[:, 10:14], -1, 1) + _gate(obs_r, gate) * 0.3 * res,
+                           -1, 1)
         np.testing.assert_allclose(applied_p, expected, rtol=0, atol=1e-6)
         obs_w, _, te, tr, _ = venv.step(res)
         obs_r, _, te2, tr2, _ = raw.step(applied_p)
@@ -137,6 +149,37 @@ def test_residual_is_scaled_and_clipped_toy():
     want = np.clip(base + np.array([0.5, 0.0, -0.25, 1.0]), -1, 1)
     np.testing.assert_allclose(info["applied_action"], want, atol=1e-7)
     np.testing.assert_allclose(info["base_action"], base, atol=1e-7)
+
+
+def test_gate_fades_the_residual_out_near_the_reference_toy():
+    gate = (4.0, 8.0)
+    env = ResidualEnv(ToyEnv(), base=ToyPID(), scale=1.0, gate=gate)
+    obs, _ = env.reset(seed=4)
+    seen = []
+    for k in range(40):
+        g = float(_gate(obs[None], gate)[0, 0])
+        seen.append(g)
+        base = obs[10:14].copy()
+        res = np.array([1.0, -1.0, 0.5, 0.0], np.float32) * (0.2 if k % 2 else 1.0)
+        obs, _, te, tr, info = env.step(res)
+        np.testing.assert_allclose(info["applied_action"], np.clip(base + g * res, -1, 1),
+                                   atol=1e-6)
+        if te or tr:
+            break
+    assert 0.0 < min(seen) < max(seen) < 1.0  # the residual is scaled by the error size
+    # on the reference the residual has no effect at all, whatever its value
+    env.reset(seed=0)
+    toy = env.unwrapped
+    toy.p, toy.v = np.zeros(3), np.zeros(3)
+    env._observe(toy._obs(), False)
+    _, _, _, _, info = env.step(np.ones(4, np.float32))
+    np.testing.assert_array_equal(info["applied_action"], info["base_action"])
+
+
+@pytest.mark.parametrize("gate", [(0.0, 1.0), (1.0, -2.0), (1.0,), (np.nan, 1.0), "wide"])
+def test_bad_gate_is_rejected(gate):
+    with pytest.raises(ValueError, match="gate"):
+        ResidualEnv(ToyEnv(), base=ToyPID(), gate=gate)
 
 
 # ---- the quadrotor env ------------------------------------------------------------------------
