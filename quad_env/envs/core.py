@@ -40,6 +40,7 @@ DEFAULT_REWARD_WEIGHTS = {
     "attitude": 0.5,
     "smoothness": 0.05,
     "termination": 100.0,
+    "position_squared": 0.0,
 }
 
 

@@ -64,11 +64,12 @@ _DOC_COMMON = r"""
 
     ## Rewards
 
-    Per step `r = alive - w_p |p - p_ref| - w_v |v - p_ref_dot| - w_a angle(R_d^T R) [attitude
-    segments] - w_s |a - a_prev|^2`, and `- termination` on the step that terminates.
-    Weights `reward_weights` (defaults `alive=1, position=1, velocity=0.1, attitude=0.5,
-    smoothness=0.05, termination=100`); each signed term is in `info["reward_terms"]` (their
-    sum is the reward).
+    Per step `r = alive - w_p |p - p_ref| - w_p2 |p - p_ref|^2 - w_v |v - p_ref_dot| - w_a
+    angle(R_d^T R) [attitude segments] - w_s |a - a_prev|^2`, and `- termination` on the step
+    that terminates. Weights `reward_weights` (defaults `alive=1, position=1,
+    position_squared=0, velocity=0.1, attitude=0.5, smoothness=0.05, termination=100`; the
+    squared term, off by default, makes the return the negative tracking MSE up to constants);
+    each signed term is in `info["reward_terms"]` (their sum is the reward).
 
     ## Starting State
 

@@ -127,8 +127,9 @@ TERM_NONE, TERM_NON_FINITE, TERM_CRASH, TERM_BODY_RATE, TERM_OUT_OF_BOUNDS, TERM
 TERMINATION_REASONS = (None, "non_finite", "crash", "body_rate_limit", "out_of_bounds",
                        "invalid_action")
 
-REWARD_TERMS = ("alive", "position", "velocity", "attitude", "smoothness", "termination")
-N_TERMS = 6
+REWARD_TERMS = ("alive", "position", "velocity", "attitude", "smoothness", "termination",
+                "position_squared")
+N_TERMS = 7
 
 # ---------------------------------------------------------------------------------------------
 # Event table rows (per vehicle, MAX_EVENTS rows of EVD floats; NaN = field not changed)
@@ -210,7 +211,7 @@ G_IMU_ON = _g(1)
 G_IMU = _g(IMU_NPARAM)
 G_EST = _g(1)  # 1: complementary filter
 G_CF = _g(CF_NPARAM)
-G_W = _g(N_TERMS)  # reward weights (alive, position, velocity, attitude, smoothness, crash)
+G_W = _g(N_TERMS)  # reward weights (alive, position, velocity, attitude, smoothness, crash, |e|^2)
 G_MAX_PERR = _g(1)
 G_MAX_VERR = _g(1)
 G_MAX_RATE = _g(1)
@@ -733,6 +734,8 @@ def _observe(i, X, C, cfg, obs, Y, rew, term, trunc, kind, da2, wk):
             ang = math.atan2(0.5 * math.sqrt(m0 * m0 + m1 * m1 + m2 * m2), 0.5 * (tr - 1.0))
             y[Y_TERMS + 3] = -cfg[w + 3] * ang
         y[Y_TERMS + 4] = -cfg[w + 4] * da2
+        # the squared error: the per-step summand of the tracking MSE
+        y[Y_TERMS + 6] = -cfg[w + 6] * (ep0 * ep0 + ep1 * ep1 + ep2 * ep2)
     if code != TERM_NONE:
         y[Y_TERMS + 5] = -cfg[G_W + 5]
     r = 0.0

@@ -137,6 +137,22 @@ def test_info_keys_and_reward_terms_sum():
             break
 
 
+def test_squared_position_term_is_the_squared_error():
+    env = QuadrotorEnv("helix-nominal", reward_weights={"position_squared": 2.5})
+    off = QuadrotorEnv("helix-nominal")
+    env.reset(seed=0)
+    off.reset(seed=0)
+    a = hover_action(env) + np.array([0.0, 0.01, 0.0, 0.0], np.float32)  # a slow roll away
+    for _ in range(300):
+        _, r, _, _, info = env.step(a)
+        _, r0, _, _, info0 = off.step(a)
+        e = np.asarray(info["position_error"], dtype=np.float64)
+        assert info["reward_terms"]["position_squared"] == pytest.approx(-2.5 * e @ e, rel=1e-12)
+        assert info0["reward_terms"]["position_squared"] == 0.0
+        assert r == pytest.approx(r0 - 2.5 * e @ e, abs=1e-12)
+    assert e @ e > 0.01  # the open-loop vehicle has drifted off the track
+
+
 # ---- action scaling ---------------------------------------------------------------------------
 @pytest.mark.parametrize("action_type", ACTION_TYPES)
 def test_action_scaling_round_trip(action_type):
