@@ -33,6 +33,11 @@ def _value(text: str):
     return yaml.safe_load(text)
 
 
+def _scale(text: str) -> float | list[float]:
+    parts = [float(x) for x in text.split(",")]
+    return parts[0] if len(parts) == 1 else parts
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m train", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -53,7 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override an algorithm hyperparameter (YAML value), repeatable")
     p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
                    help="override a training env keyword argument (YAML value), repeatable")
-    p.add_argument("--residual-scale", type=float, default=None, help="residual action scale")
+    p.add_argument("--residual-scale", type=_scale, default=None,
+                   help="residual action scale: a number, or one per action component "
+                        "(comma-separated, e.g. 0.3,1,1,0.3)")
     p.add_argument("--residual-gate", type=float, nargs=2, default=None, metavar=("R_P", "R_V"),
                    help="fade the residual out near the reference: gate min(1, |p_err|/R_P + "
                         "|v_err|/R_V) (m, m/s)")
