@@ -61,22 +61,21 @@ quad_env/RandomTrack-v0:
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
 
-# The residual on the adaptive controller (the shipped residual-ppo). What made it work, from
-# short pilots (README, "Reinforcement learning"): a 2.5 s horizon (gamma 0.998 at 200 Hz; 0.99
-# sees 0.5 s, shorter than the transients the residual can improve), training starts with
-# velocity errors (velocity_offset, up to 4 m/s per axis, at random inertia: the figure-8 and
-# helix starts), full torque authority on roll and pitch (scale 1: the residual can undo a
-# saturated base command), low exploration noise (log_std_init -2), and the error gate, which
-# fades the residual out within ~0.5 m / 1 m/s of the reference so that a learned bias cannot
-# degrade steady tracking (ungated residuals doubled the helix MSE and held a 0.26 m hover
-# offset).
+# The residual on the adaptive controller (the shipped residual-ppo). From short pilots (README,
+# "Reinforcement learning"): a 2.5 s horizon (gamma 0.998 at 200 Hz; 0.99 sees 0.5 s, shorter
+# than the transients the residual could improve), training starts with velocity errors
+# (velocity_offset, up to 3 m/s per axis, at random inertia: like the figure-8 and helix
+# starts), and the error gate, which fades the residual out within ~0.5 m / 1 m/s of the
+# reference so that a learned bias cannot degrade steady tracking (ungated residuals doubled
+# the helix MSE and held a 0.26 m hover offset). Full torque authority (scale 1 on roll and
+# pitch) learned faster at first but drifted worse than the base within 10M steps.
 quad_env/RandomTrack-v0:residual:
   n_envs: 64
-  n_timesteps: !!float 3.3e7
+  n_timesteps: !!float 2e7
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
-  env_kwargs: {randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 4.0}}
-  residual_scale: [0.3, 1.0, 1.0, 0.3]
+  env_kwargs: {randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 3.0}}
+  residual_scale: 0.3
   residual_gate: [0.5, 1.0]
   include_estimates: true
   eval_tracks: [figure8-uncertain, figure8-randomized, helix-uncertain, hover]
@@ -91,4 +90,4 @@ quad_env/RandomTrack-v0:residual:
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[128, 128]), log_std_init=-2.0)"
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[128, 128]), log_std_init=-1.5)"
