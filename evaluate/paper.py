@@ -552,7 +552,8 @@ def format_learned(section: dict, durations: dict) -> str:
         if b is not None and r["policy"] != LEARNED_REFERENCE and not crashed \
                 and b["crash_rate"] == 0 and b["mse"] > 0:
             rel = f"{100.0 * (r['mse'] / b['mse'] - 1.0):+.1f} %"
-        note = "crashed (terminated before the time limit)" if crashed else ""
+        # one episode: the vector steps flown are the steps until it ended (200 Hz control)
+        note = (f"crashed (terminated at t = {r['steps'] / 200.0:.2f} s)" if crashed else "")
         L.append(f"| {r['policy']} | {r['track']} | {r['condition']} | " + " | ".join(cells)
                  + f" | {rel} | {_fmt(r['final_error'])} | {note} |")
     L.append("")

@@ -17,9 +17,9 @@ controller exactly.
     g = min(1, |p - p_ref| / r_p + |v - p_ref_dot| / r_v)
 
 from the observation's first six entries (quad_env's layout: position error, velocity error).
-The gated residual fades out as the vehicle nears its reference, so that close to it the closed
-loop is the base controller's (with its stability proof) and the learner only reshapes large
-transients (a start with a velocity step, a parameter jump). Without a gate a learned residual
+The gated residual fades out as the vehicle nears its reference (it vanishes on it), so the
+learner reshapes large transients only (a start with a velocity step, a parameter jump) and no
+learned bias can offset the steady state. Without a gate a learned residual
 is never exactly zero: a bias of a few hundredths of the torque range already costs centimetres
 of steady tracking error, a difference too small for the return to resolve.
 
