@@ -440,16 +440,22 @@ def _cache_store(path: Path, summary: dict, series: dict) -> None:
 # ------------------------------------------------------------------------------------------
 def learned_fingerprint(names: list[str]) -> str:
     """Hash of what a learned-section run depends on: every source file of ``quad_env``,
-    ``policies`` and ``train`` (the env, the residual wrapper, the track definitions), the
-    shipped model files of ``names``, and this module."""
+    ``policies`` and ``train`` (the env, the residual wrapper, the track definitions),
+    ``evaluate/compare.py`` (the episode runner and its metrics), the shipped model files of
+    ``names``, this module, and the versions of numpy, numba, gymnasium, torch and
+    stable-baselines3."""
+    import importlib
+
     from policies.pretrained import PRETRAINED_DIR
 
     h = hashlib.sha256()
     root = _root()
-    for pkg in ("quad_env", "policies", "train"):
-        for f in sorted((root / pkg).rglob("*.py")):
-            h.update(str(f.relative_to(root)).encode())
-            h.update(f.read_bytes())
+    files = [f for pkg in ("quad_env", "policies", "train") for f in (root / pkg).rglob("*.py")]
+    for f in sorted(files) + [root / "evaluate" / "compare.py"]:
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    for mod in ("numba", "gymnasium", "torch", "stable_baselines3"):
+        h.update(f"{mod}={getattr(importlib.import_module(mod), '__version__', '?')}".encode())
     for n in names:
         for f in sorted(Path(PRETRAINED_DIR).glob(f"{n}.*")):
             if f.suffix in (".zip", ".json"):
@@ -492,31 +498,56 @@ def run_learned(durations: dict, seed: int, cache_dir: Path | None, log: Callabl
                                             sort_keys=True).encode()).hexdigest()[:24]
             path = None if cache_dir is None else cache_dir / f"learned-{key}.json"
             row = None
-            if path is not None and path.exists():
-                try:
-                    # results JSON stores non-finite numbers as null
-                    row = {k: (math.nan if v is None else v)
-                           for k, v in json.loads(path.read_text()).items()}
-                except (OSError, ValueError, AttributeError):
-                    row = None
+            row = _learned_cache_load(path) if path is not None else None
             hit = row is not None
             if row is None:
-                row = evaluate_one(factory, track_name, cond, episodes=1, seed=int(seed),
-                                   duration=dur)
-                row = dict(policy=name, **{k: v for k, v in row.items()
-                                            if k != "per_episode_mse"})
-                if path is not None:
-                    write_json(path, _json_safe(row))
+                try:
+                    row = evaluate_one(factory, track_name, cond, episodes=1, seed=int(seed),
+                                       duration=dur)
+                    row = dict(policy=name, **{k: v for k, v in row.items()
+                                                if k != "per_episode_mse"})
+                    if path is not None:
+                        write_json(path, _json_safe(row))
+                except Exception as e:  # noqa: BLE001 - one bad model must not sink the table
+                    row = dict(policy=name, track=track_name, condition=cond,
+                               error=f"{type(e).__name__}: {e}")
             row["cache_key"] = key
             row["cached"] = hit
             rows.append(row)
-            status = ("crashed" if row["crash_rate"] > 0 else
+            status = (f"ERROR {row['error']}" if "error" in row else
+                      "crashed" if row["crash_rate"] > 0 else
                       f"MSE {row['mse']:.4g} (x {row['mse_x']:.3g} y {row['mse_y']:.3g} "
                       f"z {row['mse_z']:.3g})")
             log(f"[paper] learned {len(rows):2d}/{total} {name:<13s} {track_name:<8s} {cond:<9s} "
                 f"{'cached' if hit else 'flown '} {status}  [elapsed "
                 f"{time.perf_counter() - t0:6.1f} s]")
     return {"rows": rows, "skipped": None}
+
+
+_LEARNED_KEYS = ("policy", "track", "condition", "crash_rate", "mse", "mse_x", "mse_y", "mse_z",
+                 "final_error", "steps")
+
+
+def _learned_cache_load(path: Path) -> dict | None:
+    """A cached learned row, or None when missing, damaged or incomplete. ``_json_safe`` writes
+    NaN as null and +-inf as strings; both are turned back into floats."""
+    try:
+        raw = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(raw, dict) or any(k not in raw for k in _LEARNED_KEYS):
+        return None
+
+    def num(v):
+        if v is None:
+            return math.nan
+        if v in ("inf", "Infinity"):
+            return math.inf
+        if v in ("-inf", "-Infinity"):
+            return -math.inf
+        return v
+
+    return {k: num(v) for k, v in raw.items()}
 
 
 def format_learned(section: dict, durations: dict) -> str:
@@ -544,13 +575,17 @@ def format_learned(section: dict, durations: dict) -> str:
     ref = {(r["track"], r["condition"]): r for r in section["rows"]
            if r["policy"] == LEARNED_REFERENCE}
     for r in section["rows"]:
+        if "error" in r:
+            L.append(f"| {r['policy']} | {r['track']} | {r['condition']} | "
+                     + " | ".join(["-"] * 6) + f" | error: {r['error']} |")
+            continue
         crashed = r["crash_rate"] > 0
         cells = ["crashed"] * 3 + ["-"] if crashed else \
             [_fmt(r["mse_x"]), _fmt(r["mse_y"]), _fmt(r["mse_z"]), _fmt(r["mse"])]
         b = ref.get((r["track"], r["condition"]))
         rel = "-"
         if b is not None and r["policy"] != LEARNED_REFERENCE and not crashed \
-                and b["crash_rate"] == 0 and b["mse"] > 0:
+                and "error" not in b and b["crash_rate"] == 0 and b["mse"] > 0:
             rel = f"{100.0 * (r['mse'] / b['mse'] - 1.0):+.1f} %"
         # one episode: the vector steps flown are the steps until it ended (200 Hz control)
         note = (f"crashed (terminated at t = {r['steps'] / 200.0:.2f} s)" if crashed else "")
@@ -1145,7 +1180,11 @@ def run_paper(out: str | Path = "results/paper", seed: int = 0, quick: bool = Fa
     write_json(out / "results.json", _json_safe(results))
     if use_cache and cache_dir.is_dir():  # drop entries of older code / configurations
         live = set(keys.values()) | {f"learned-{r['cache_key']}" for r in learned_section["rows"]}
-        for f in [*cache_dir.glob("*.npz"), *cache_dir.glob("learned-*.json")]:
+        # learned rows are pruned only when the section ran (--no-learned keeps them)
+        stale = [*cache_dir.glob("*.npz")]
+        if learned_section["skipped"] is None:
+            stale += cache_dir.glob("learned-*.json")
+        for f in stale:
             if f.stem not in live:
                 try:
                     f.unlink()

@@ -197,6 +197,38 @@ def test_learned_section_flies_every_shipped_policy_on_the_paper_tracks(quick):
     assert 0.5 < env_row["mse"] / fly_row["mse_sum"] < 2.0
 
 
+def test_a_failing_learned_policy_is_reported_not_fatal(monkeypatch, tmp_path):
+    pytest.importorskip("torch")
+    pytest.importorskip("stable_baselines3")
+    import evaluate.compare
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("model does not fit this env")
+
+    monkeypatch.setattr(evaluate.compare, "evaluate_one", broken)
+    sec = paper.run_learned(paper.QUICK_DURATIONS, 0, tmp_path, _silent,
+                            cases=[("helix", "nominal")])
+    assert sec["skipped"] is None and sec["rows"]
+    assert all("model does not fit" in r["error"] for r in sec["rows"])
+    md = paper.format_learned(sec, paper.QUICK_DURATIONS)
+    assert md.count("error: RuntimeError") == len(sec["rows"])
+    assert not list(tmp_path.glob("learned-*.json"))  # failures are not cached
+
+
+def test_learned_cache_rows_round_trip_non_finite_numbers(tmp_path):
+    row = {k: 0.0 for k in paper._LEARNED_KEYS}
+    row.update(policy="ppo", track="helix", condition="nominal", crash_rate=1.0,
+               mse=math.nan, final_error=math.inf)
+    path = tmp_path / "learned-x.json"
+    paper.write_json(path, paper._json_safe(row))
+    back = paper._learned_cache_load(path)
+    assert math.isnan(back["mse"]) and back["final_error"] == math.inf
+    path.write_text('{"policy": "ppo"}')  # incomplete: flown again
+    assert paper._learned_cache_load(path) is None
+    path.write_text("{not json")
+    assert paper._learned_cache_load(path) is None
+
+
 def test_learned_section_is_skipped_without_torch(monkeypatch, tmp_path):
     import sys
 

@@ -2,7 +2,7 @@
 #   "<env id>"            learned from scratch          "<env id>:residual"   residual (--residual BASE)
 #   "default" / "default:residual" apply to env ids without an entry of their own.
 # Meta keys (n_envs, n_timesteps, policy, normalize, env_kwargs, eval_env_kwargs, residual_scale,
-# include_estimates, eval_tracks, eval_freq, checkpoint_freq) configure the run; every other key
+# include_estimates, residual_gate, eval_tracks, eval_freq, checkpoint_freq) configure the run; every other key
 # goes to stable_baselines3.PPO(...). Schedules: "lin_<x>" decays linearly from x to 0.
 
 default:
@@ -40,7 +40,7 @@ default:residual:
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.0)"
 
 # The training env. env_kwargs.randomize keeps the motor time constant in 5-40 ms (the env's
-# default now; an earlier default reached 0 s, where the 1 kHz RK4 of the motor lag diverged).
+# default; the shipped models were trained with it spelled out).
 quad_env/RandomTrack-v0:
   n_envs: 64
   n_timesteps: !!float 2e7
