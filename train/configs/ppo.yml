@@ -47,19 +47,19 @@ quad_env/RandomTrack-v0:
   policy: MlpPolicy
   normalize: "dict(norm_obs=True, norm_reward=True, clip_obs=10.0)"
   env_kwargs: {randomize: {motor_time_constant: [0.005, 0.04]}}
-  eval_tracks: [helix-uncertain, figure8-uncertain, figure8-randomized, hover]
+  eval_tracks: [hover, helix-uncertain, figure8-uncertain]
   eval_freq: !!float 1e6
   checkpoint_freq: !!float 5e5
-  n_steps: 128
+  n_steps: 256
   batch_size: 2048
   n_epochs: 5
-  gamma: 0.99
+  gamma: 0.995
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
+  learning_rate: lin_3e-4
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-0.5)"
+  policy_kwargs: "dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), log_std_init=-1.0)"
 
 # The residual on the adaptive controller (the shipped residual-ppo). From short pilots (README,
 # "Reinforcement learning"): a 2.5 s horizon (gamma 0.998 at 200 Hz; 0.99 sees 0.5 s, shorter
