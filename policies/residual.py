@@ -174,6 +174,12 @@ class _Residual:
         feats = np.nan_to_num(feats, nan=0.0, posinf=ESTIMATE_BOUND, neginf=-ESTIMATE_BOUND)
         return np.clip(feats, -ESTIMATE_BOUND, ESTIMATE_BOUND)
 
+    def _observe_base(self, obs: np.ndarray, start: np.ndarray) -> None:
+        """Wrappers: the base action (advancing the controller memory) and the gate for the
+        observation ``obs``, both held for the step that follows."""
+        self._base_action, self._state = self._base_predict(obs, self._state, start)
+        self._gate_now = self._gate_factor(obs)
+
     def _gate_factor(self, obs: np.ndarray) -> np.ndarray | None:
         """``g(obs)`` per row, shape (n, 1); None without a gate."""
         if self.gate is None:
@@ -245,8 +251,7 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
 
     def _observe(self, obs, start: bool) -> np.ndarray:
         ob = np.asarray(obs)[None]
-        self._base_action, self._state = self._base_predict(ob, self._state, np.array([start]))
-        self._gate_now = self._gate_factor(ob)
+        self._observe_base(ob, np.array([start]))
         return self._augment(ob, self._base_action, self._state)[0]
 
     def step(self, action):
@@ -310,8 +315,7 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
                 start = start | self._prev_done
         if self._mode == gym.vector.AutoresetMode.NEXT_STEP:
             self._prev_done = self._prev_done & ~start
-        self._base_action, self._state = self._base_predict(np.asarray(obs), self._state, start)
-        self._gate_now = self._gate_factor(np.asarray(obs))
+        self._observe_base(np.asarray(obs), start)
         return self._augment(np.asarray(obs), self._base_action, self._state), info
 
     def step(self, actions):
@@ -332,8 +336,7 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
             self._prev_done = done.copy()
         else:
             start = np.zeros(self.num_envs, dtype=bool)
-        self._base_action, self._state = self._base_predict(obs, self._state, start)
-        self._gate_now = self._gate_factor(obs)
+        self._observe_base(obs, start)
         return (self._augment(obs, self._base_action, self._state), rewards, terminations,
                 truncations, infos)
 
