@@ -76,6 +76,15 @@ def _num(name: str, value, *, lo: float | None = None, hi: float | None = None,
     return v
 
 
+def _from_mapping(cls, value: Mapping, what: str):
+    """``cls(**value)`` for an options dataclass, with unknown keys named in the error."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    bad = sorted(set(value) - names)
+    if bad:
+        raise ValueError(f"unknown {what} keys {bad}; known: {sorted(names)}")
+    return cls(**value)
+
+
 @dataclass(frozen=True)
 class Randomization:
     """Per-episode domain randomization (all draws counter-based, see ``quad_env.rng``).
@@ -162,11 +171,7 @@ class Randomization:
         if isinstance(value, cls):
             return value
         if isinstance(value, Mapping):
-            names = {f.name for f in dataclasses.fields(cls)}
-            bad = sorted(set(value) - names)
-            if bad:
-                raise ValueError(f"unknown randomization keys {bad}; known: {sorted(names)}")
-            return cls(**value)
+            return _from_mapping(cls, value, "randomization")
         raise ValueError(f"randomize must be a bool, a dict or a Randomization, got {value!r}")
 
 
@@ -211,11 +216,7 @@ class TrackOptions:
         if isinstance(value, cls):
             return value
         if isinstance(value, Mapping):
-            names = {f.name for f in dataclasses.fields(cls)}
-            bad = sorted(set(value) - names)
-            if bad:
-                raise ValueError(f"unknown track option keys {bad}; known: {sorted(names)}")
-            return cls(**value)
+            return _from_mapping(cls, value, "track option")
         raise ValueError(f"track_options must be a dict or TrackOptions, got {value!r}")
 
 
