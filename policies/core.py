@@ -197,6 +197,14 @@ def _mv(g, off, x, out):
 
 
 @nb.njit(inline="always", **_JIT)
+def _load33(src, off, out):
+    """out (3, 3) <- the row-major 3x3 block of the flat array ``src`` at ``off``."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = src[off + 3 * i + j]
+
+
+@nb.njit(inline="always", **_JIT)
 def _mvm(M, x, out):
     for i in range(3):
         out[i] = M[i, 0] * x[0] + M[i, 1] * x[1] + M[i, 2] * x[2]
@@ -489,13 +497,9 @@ def control_one(inp, st, g, dt, out, nst, V, M):
     # ---- copy the state we need before writing nst (aliasing allowed) ---------------------
     mh = st[ST_MHAT]
     Jh = M[0]
-    for i in range(3):
-        for j in range(3):
-            Jh[i, j] = st[ST_JHAT + 3 * i + j]
+    _load33(st, ST_JHAT, Jh)
     Rdp = M[1]
-    for i in range(3):
-        for j in range(3):
-            Rdp[i, j] = st[ST_RDPREV + 3 * i + j]
+    _load33(st, ST_RDPREV, Rdp)
     wdf = V[0]
     wddf = V[1]
     for i in range(3):
@@ -511,9 +515,7 @@ def control_one(inp, st, g, dt, out, nst, V, M):
     steps = st[ST_STEPS]
 
     R = M[2]
-    for i in range(3):
-        for j in range(3):
-            R[i, j] = inp[IN_R + 3 * i + j]
+    _load33(inp, IN_R, R)
     w = V[2]
     for i in range(3):
         w[i] = inp[IN_W + i]
