@@ -61,8 +61,8 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from quad_env.envs.task import OBS_DIM as _OBS_DIM
-from quad_env.envs.task import OBS_LAYOUT as _OBS_LAYOUT
+from quad_env.records import OBS_DIM as _OBS_DIM
+from quad_env.records import OBS_LAYOUT as _OBS_LAYOUT
 
 __all__ = [
     "DEFAULT_SCALE",

@@ -64,19 +64,12 @@ __all__ = [
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
-# packed state
-S_POS, S_VEL, S_ROT, S_RATE, S_ROTOR = 0, 3, 6, 15, 18
-STATE_DIM = 22
-# packed parameters
-P_MASS, P_J, P_JINV, P_KF, P_KTAU, P_NMIN, P_NMAX, P_TAU, P_DRAG, P_A, P_AINV, P_G = (
-    0, 1, 10, 19, 20, 21, 22, 23, 24, 27, 43, 59,
+# the packed records (quad_env.records): plant state and airframe parameters
+from quad_env.records import (  # noqa: E402
+    P_A, P_AERO, P_AINV, P_CD, P_DRAG, P_G, P_GE, P_GE_R4SQ, P_GE_ZMIN, P_J, P_JINV, P_KD, P_KF,
+    P_KFLAP, P_KH, P_KTAU, P_KZ, P_MASS, P_NMAX, P_NMIN, P_RPOS, P_TAU, PARAM_DIM, S_POS, S_RATE,
+    S_ROT, S_ROTOR, S_VEL, STATE_DIM,
 )
-# aerodynamics (docs/AERODYNAMICS.md): on-flag, c_D (3), k_d, k_z, k_h, k_flap, ground effect
-# on-flag, its lowest height (m), (R/4)^2 (m^2), rotor positions (4 x 3, FRD, m)
-P_AERO, P_CD, P_KD, P_KZ, P_KH, P_KFLAP, P_GE, P_GE_ZMIN, P_GE_R4SQ, P_RPOS = (
-    60, 61, 64, 65, 66, 67, 68, 69, 70, 71,
-)
-PARAM_DIM = 83
 
 MODE_WRENCH = 0
 MODE_ROTOR_SPEEDS = 1

@@ -29,7 +29,6 @@ that fills it; every reader finds it by name. The records (``docs/DESIGN.md`` ha
 
 from __future__ import annotations
 
-import math
 from typing import Any, Iterable, NamedTuple, Sequence
 
 import numpy as np
@@ -283,20 +282,22 @@ WIND_DIM = WIND.size
 # Parameter events (quad_env.scenarios.ParamEvent); NaN = field not changed
 # ==============================================================================================
 MAX_EVENTS = 8
-EVENT = Record("event", [
-    Field("time", 1, "s"),
-    Field("ramp", 1, "ramp duration (s); 0: a jump"),
+#: the parameters an event may change (each a field of ``PLANT_PARAMS`` of the same name)
+EVENT_PARAMS = Record("event_params", [
     Field("mass", 1, "kg"),
     Field("inertia", 9, "kg m^2, row-major"),
     Field("k_f", 1),
     Field("k_tau", 1),
     Field("motor_time_constant", 1, "s"),
 ])
+B_MASS, B_J, B_KF, B_KTAU, B_TAU = EVENT_PARAMS.offsets()
+EVENT = Record("event", [
+    Field("time", 1, "s"),
+    Field("ramp", 1, "ramp duration (s); 0: a jump"),
+    *EVENT_PARAMS.fields,
+])
 EV_TIME, EV_RAMP, EV_MASS, EV_J, EV_KF, EV_KTAU, EV_TAU = EVENT.offsets()
 EVD = EVENT.size
-#: the parameters an event changes, and the parameter-record field each one writes
-EVENT_TARGETS = (("mass", "mass"), ("inertia", "inertia"), ("k_f", "k_f"), ("k_tau", "k_tau"),
-                 ("motor_time_constant", "motor_time_constant"))
 
 # ==============================================================================================
 # Observation (float32): the base record, then the optional blocks of ``obs_layout``
@@ -332,8 +333,175 @@ PRIVILEGED = Record("privileged", [
           high=PRIVILEGED_TIME_CAP, low=0.0),
     Field("privileged_wind", 3, "the wind over the last control period (m/s, NED)", high=100.0),
 ])
+PRV_MASS, PRV_INERTIA, PRV_MOTOR_LAG, PRV_TIME_TO_EVENT, PRV_WIND = PRIVILEGED.offsets()
 PRIVILEGED_FIELDS = tuple((f.name, f.size) for f in PRIVILEGED.fields)
 PRIVILEGED_DIM = PRIVILEGED.size
+
+
+
+# ==============================================================================================
+# Environment kernel (quad_env.envs.task): codes, per-vehicle rows, the shared config, info
+# ==============================================================================================
+ACTION_TYPES = ("thrust_torque", "motor_speeds", "ctbr")
+TERMINATION_REASONS = (None, "non_finite", "crash", "body_rate_limit", "out_of_bounds",
+                       "invalid_action")
+REWARD_TERMS = ("alive", "position", "velocity", "attitude", "smoothness", "termination",
+                "position_squared", "position_exp")
+N_TERMS = len(REWARD_TERMS)
+(T_ALIVE, T_POSITION, T_VELOCITY, T_ATTITUDE, T_SMOOTHNESS, T_TERMINATION, T_POSITION_SQUARED,
+ T_POSITION_EXP) = range(N_TERMS)  # the termination term is not averaged over held periods
+
+PLANT_INPUT = Record("plant_input", [
+    Field("command", 4, "wrench [f, tau] (N, N m) or rotor speeds (rad/s), per the mode"),
+    Field("external_force", 3, "inertial (N)"),
+    Field("external_torque", 3, "body (N m)"),
+    Field("rotor_speed_cmd", 4, "rad/s"),
+])
+U_CMD, U_FE, U_TE, U_NCMD = PLANT_INPUT.offsets()
+UD = PLANT_INPUT.size
+
+COUNTERS = Record("counters", [  # uint64
+    Field("key", 1, "counter-based RNG key (quad_env.rng)"),
+    Field("episode", 1), Field("step", 1), Field("done", 1, "1: ended at the last call"),
+])
+C_KEY, C_EPISODE, C_STEP, C_DONE = COUNTERS.offsets()
+CD = COUNTERS.size
+
+VEHICLE = Record("vehicle", [
+    Field("plant_state", STATE_DIM, 'p v R w n (dynamics layout)'),
+    Field("params", PARAM_DIM, 'true parameters in force (dynamics layout)'),
+    Field("n_events", 1, 'events in the table'),
+    Field("saturated", 1),
+    Field("applied_wrench", 4, '[f, tau] the rotors gave (N, N m)'),
+    Field("specific_force", 3, 'true specific force at the end of the last period'),
+    Field("accel", 3, 'accelerometer reading (or true specific force)'),
+    Field("gyro", 3, 'body rates as observed (gyro - bias estimate, or true)'),
+    Field("previous_action", 4, 'previous (clipped) action'),
+    Field("imu_state", IMU_NSTATE, 'IMU bias random walks'),
+    Field("gyro_bias_estimate", 3),
+    Field("rotation_estimate", 9),
+    Field("traj_code", 1),
+    Field("traj_coefficients", TRAJ_PARAMS),
+    Field("imu_params", IMU_NPARAM),
+    Field("base", EVENT_PARAMS.size, 'the event-changed parameters at t = 0 (EVENT_PARAMS)'),
+    Field("events", MAX_EVENTS * EVD),
+    Field("aero", 6, 'aerodynamic force and moment (body) at the end of the last period'),
+    Field("wind", WIND_DIM, "the vehicle's wind row (quad_env.wind)"),
+])
+(X_STATE, X_PRM, X_NEV, X_SAT, X_WRENCH, X_SF, X_ACC, X_GYRO, X_PREV, X_WALK, X_BHAT, X_RHAT,
+ X_CODE, X_COEF, X_IMU, X_BASE, X_EV, X_AERO, X_WIND) = VEHICLE.offsets()
+
+INFO = Record("info", [
+    Field("reward", 1),
+    Field("reward_terms", N_TERMS),
+    Field("termination", 1, 'TERMINATION_REASONS index'),
+    Field("time", 1),
+    Field("mass", 1),
+    Field("inertia", 9),
+    Field("applied_wrench", 4),
+    Field("saturated", 1),
+    Field("position_error", 3),
+    Field("plant_state", STATE_DIM),
+    Field("reference", TRAJ_OUT),
+    Field("wind", 3),
+    Field("aero", 6),
+])
+(Y_REWARD, Y_TERMS, Y_CODE, Y_TIME, Y_MASS, Y_J, Y_WRENCH, Y_SAT, Y_PERR, Y_STATE, Y_REF,
+ Y_WIND, Y_AERO) = INFO.offsets()
+
+ENV_CONFIG = Record("env_config", [
+    Field("dt", 1),
+    Field("substeps", 1),
+    Field("action", 1),
+    Field("maxsteps", 1, '0: no truncation'),
+    Field("autoreset", 1),
+    Field("max_thrust", 1, 'nominal'),
+    Field("max_torque", 3, 'nominal'),
+    Field("nmin", 1),
+    Field("nmax", 1),
+    Field("jnom", 9),
+    Field("ctbr_rate", 3, 'max body-rate command (rad/s)'),
+    Field("ctbr_gain", 3, 'inner loop gain (1/s)'),
+    Field("prm", PARAM_DIM, 'true airframe at t = 0 before randomization'),
+    Field("spin", 4, 'rotor spin directions s_i'),
+    Field("imu_on", 1),
+    Field("imu", IMU_NPARAM),
+    Field("est", 1, '1: complementary filter, 2: pose-corrected filter'),
+    Field("cf", CF_NPARAM),
+    Field("w", N_TERMS, 'reward weights (alive, position, velocity, attitude, smoothness, crash, |e|^2)'),
+    Field("max_perr", 1),
+    Field("max_verr", 1),
+    Field("max_rate", 1),
+    Field("ground_on", 1),
+    Field("ground_z", 1),
+    Field("low", OBS_DIM),
+    Field("high", OBS_DIM),
+    Field("init_p", 3),
+    Field("init_v", 3),
+    Field("init_r", 9),
+    Field("init_w", 3),
+    Field("init_ref", 1, "1: start at the reference's position at t = 0"),
+    Field("wind", WIND_DIM, 'the wind row every episode starts from'),
+    Field("r_wind", 1, '1: randomize the wind per episode'),
+    Field("r_wind_speed", 2, 'its mean speed range (m/s); Dryden W20 the same'),
+    Field("r_wind_alt", 1, 'altitude of the randomized Dryden turbulence (m)'),
+    Field("wind_on", 1, '1: some vehicle has wind (configured or randomized)'),
+    Field("rand", 1),
+    Field("r_mass", 2, 'scale range'),
+    Field("r_j", 2, 'scale range (log-uniform common factor)'),
+    Field("r_jspread", 1, 'per-axis relative jitter'),
+    Field("r_kf", 2),
+    Field("r_tau", 2, 'absolute (s)'),
+    Field("r_min_tw", 1),
+    Field("r_ev_p", 1),
+    Field("r_ev_t", 2, 'absolute times (s)'),
+    Field("r_ev_jump", 1, 'probability of a jump (else ramp)'),
+    Field("r_ev_ramp", 2, 'ramp duration range (s)'),
+    Field("r_init", 4, 'offsets: position (m), velocity (m/s), attitude (rad), rates (rad/s)'),
+    Field("track", 1),
+    Field("t_vmax", 1),
+    Field("t_amax", 1),
+    Field("t_p0", 3),
+    Field("t_yaw0", 1),
+    Field("t_start", 1),
+    Field("t_extent", 3),
+    Field("t_omin", 1),
+    Field("t_omax", 1),
+    Field("t_yawmax", 1),
+    Field("t_yawrate", 1),
+    Field("t_imin", 1),
+    Field("code", 1),
+    Field("coef", TRAJ_PARAMS),
+    Field("nev", 1),
+    Field("ev", MAX_EVENTS * EVD),
+    Field("pv_k", 1, 'preview points K'),
+    Field("pv_dt", 1, 'preview spacing (s)'),
+    Field("hist", 1, 'action history length H (per-vehicle ring at X[:, XD:XD + 4 H])'),
+    Field("priv", 1, '1: privileged block on'),
+    Field("repeat", 1, 'control periods per env step (action hold), >= 1'),
+    Field("exp_scale", 1, 's of the bounded tracking term exp(-|e_p| / s) (m)'),
+    Field("t_fam", 3, 'track family weights: random smooth, helix, figure-8'),
+    Field("t_fspeed", 2, 'family peak-speed range (m/s)'),
+    Field("t_facc", 1, 'family peak-acceleration cap (m/s^2)'),
+    Field("t_fstart", 2, "family start-time range (s): the reference's velocity step"),
+    Field("t_fscale", 2, 'family size range (m)'),
+])
+(CFG_DT, CFG_SUBSTEPS, CFG_ACTION, CFG_MAXSTEPS, CFG_AUTORESET, CFG_MAX_THRUST, CFG_MAX_TORQUE,
+ CFG_NMIN, CFG_NMAX, CFG_JNOM, CFG_CTBR_RATE, CFG_CTBR_GAIN, CFG_PRM, CFG_SPIN, CFG_IMU_ON,
+ CFG_IMU, CFG_EST, CFG_CF, CFG_W, CFG_MAX_PERR, CFG_MAX_VERR, CFG_MAX_RATE, CFG_GROUND_ON,
+ CFG_GROUND_Z, CFG_LOW, CFG_HIGH, CFG_INIT_P, CFG_INIT_V, CFG_INIT_R, CFG_INIT_W, CFG_INIT_REF,
+ CFG_WIND, CFG_R_WIND, CFG_R_WIND_SPEED, CFG_R_WIND_ALT, CFG_WIND_ON, CFG_RAND, CFG_R_MASS,
+ CFG_R_J, CFG_R_JSPREAD, CFG_R_KF, CFG_R_TAU, CFG_R_MIN_TW, CFG_R_EV_P, CFG_R_EV_T,
+ CFG_R_EV_JUMP, CFG_R_EV_RAMP, CFG_R_INIT, CFG_TRACK, CFG_T_VMAX, CFG_T_AMAX, CFG_T_P0,
+ CFG_T_YAW0, CFG_T_START, CFG_T_EXTENT, CFG_T_OMIN, CFG_T_OMAX, CFG_T_YAWMAX, CFG_T_YAWRATE,
+ CFG_T_IMIN, CFG_CODE, CFG_COEF, CFG_NEV, CFG_EV, CFG_PV_K, CFG_PV_DT, CFG_HIST, CFG_PRIV,
+ CFG_REPEAT, CFG_EXP_SCALE, CFG_T_FAM, CFG_T_FSPEED, CFG_T_FACC, CFG_T_FSTART, CFG_T_FSCALE) = ENV_CONFIG.offsets()
+
+# the plant state's fields inside the vehicle row
+X_POS, X_VEL, X_ROT, X_RATE, X_ROTOR = (X_STATE + o for o in PLANT_STATE.offsets())
+XD = VEHICLE.size  # + 4 H floats of the action-history ring when it is on
+YD = INFO.size
+GD = ENV_CONFIG.size  # + the bounds of the optional observation entries (low, then high)
 
 
 def optional_blocks(preview_steps: int = 0, action_history: int = 0,

@@ -77,17 +77,13 @@ def _parallel_or(parallel_kernel, serial_kernel, n: int):
 
 STANDARD_GRAVITY = 9.80665  # m/s^2, the "g" of sensor data sheets (ranges quoted in g)
 
-# ---- packed IMU parameters, float64[IMU_NPARAM] per vehicle ------------------------------------
-IMU_ACCEL_BIAS = 0  # 0:3   accelerometer bias (m/s^2)
-IMU_GYRO_BIAS = 3  # 3:6   gyro bias (rad/s)
-IMU_ACCEL_STD = 6  # 6:9   accelerometer white-noise std per sample, sqrt(PSD/Ts) (m/s^2)
-IMU_GYRO_STD = 9  # 9:12  gyro white-noise std per sample (rad/s)
-IMU_ACCEL_WALK = 12  # 12:15 accelerometer bias-walk std per sample, sqrt(PSD_w Ts) (m/s^2)
-IMU_GYRO_WALK = 15  # 15:18 gyro bias-walk std per sample (rad/s)
-IMU_ACCEL_RANGE = 18  # accelerometer saturation (m/s^2), may be inf
-IMU_GYRO_RANGE = 19  # gyro saturation (rad/s), may be inf
-IMU_NPARAM = 20
-IMU_NSTATE = 6  # random-walk state: accel 0:3 (m/s^2), gyro 3:6 (rad/s)
+# ---- packed IMU parameters and state, float64 per vehicle (quad_env.records) ----------------------
+from quad_env.records import (  # noqa: E402
+    IMU_ACCEL_BIAS, IMU_ACCEL_RANGE, IMU_ACCEL_STD, IMU_ACCEL_WALK, IMU_GYRO_BIAS, IMU_GYRO_RANGE,
+    IMU_GYRO_STD, IMU_GYRO_WALK, IMU_NPARAM, IMU_NSTATE,
+    CF_ACCEL_GAIN, CF_ACCEL_GATE, CF_BIAS_GAIN, CF_BIAS_LIMIT, CF_DT, CF_GRAVITY, CF_HEADING_GAIN,
+    CF_NPARAM, POSE_ATTITUDE_STD, POSE_NPARAM, POSE_POSITION_STD, POSE_VELOCITY_STD,
+)
 
 # ---- noise-stream offsets k (index = rng.STREAM_IMU + k + axis) ---------------------------------
 IMU_K_ACCEL_NOISE = 0
@@ -95,24 +91,10 @@ IMU_K_GYRO_NOISE = 3
 IMU_K_ACCEL_WALK = 6
 IMU_K_GYRO_WALK = 9
 
-# ---- packed pose-sensor parameters, float64[POSE_NPARAM] per vehicle ----------------------------
-POSE_POSITION_STD = 0  # 0:3 (m)
-POSE_VELOCITY_STD = 3  # 3:6 (m/s)
-POSE_ATTITUDE_STD = 6  # 6:9 (rad, per inertial axis)
-POSE_NPARAM = 9
 POSE_K_POSITION = 0  # index = rng.STREAM_POSE + k + axis
 POSE_K_VELOCITY = 3
 POSE_K_ATTITUDE = 6
 
-# ---- packed complementary-filter parameters, float64[CF_NPARAM] (shared by all vehicles) --------
-CF_DT = 0  # update period (s)
-CF_ACCEL_GAIN = 1  # k_a (rad/s)
-CF_HEADING_GAIN = 2  # k_h (rad/s)
-CF_BIAS_GAIN = 3  # k_i (1/s^2)
-CF_ACCEL_GATE = 4  # (m/s^2), may be inf
-CF_GRAVITY = 5  # (m/s^2)
-CF_BIAS_LIMIT = 6  # (rad/s), may be inf
-CF_NPARAM = 7
 
 
 # ================================================================================================

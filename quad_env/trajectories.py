@@ -98,35 +98,25 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 # --------------------------------------------------------------------------------------------
 # Layout of one reference sample.
 # --------------------------------------------------------------------------------------------
-TRAJ_OUT = 34
-TRAJ_PARAMS = 64
+# one reference sample is the record quad_env.records.REFERENCE
+from quad_env.records import REFERENCE, TRAJ_OUT, TRAJ_PARAMS  # noqa: E402
 
-REF_POS = slice(0, 3)
-REF_VEL = slice(3, 6)
-REF_ACC = slice(6, 9)
-REF_JERK = slice(9, 12)
-REF_SNAP = slice(12, 15)
-REF_YAW = 15
-REF_YAW_RATE = 16
-REF_YAW_ACC = 17
-REF_ATT_MODE = 18
-REF_RD = slice(19, 28)
-REF_WD = slice(28, 31)
-REF_WD_DOT = slice(31, 34)
+REF_POS = REFERENCE.slice("position")
+REF_VEL = REFERENCE.slice("velocity")
+REF_ACC = REFERENCE.slice("acceleration")
+REF_JERK = REFERENCE.slice("jerk")
+REF_SNAP = REFERENCE.slice("snap")
+REF_YAW = REFERENCE.offset("yaw")
+REF_YAW_RATE = REFERENCE.offset("yaw_rate")
+REF_YAW_ACC = REFERENCE.offset("yaw_acc")
+REF_ATT_MODE = REFERENCE.offset("attitude_mode")
+REF_RD = REFERENCE.slice("att_rotation")
+REF_WD = REFERENCE.slice("att_rates")
+REF_WD_DOT = REFERENCE.slice("att_acc")
 
 # integer offsets for the compiled code (numba does not take slice globals)
-_POS = 0
-_VEL = 3
-_ACC = 6
-_JERK = 9
-_SNAP = 12
-_YAW = 15
-_YAW_RATE = 16
-_YAW_ACC = 17
-_MODE = 18
-_RD = 19
-_WD = 28
-_WD_DOT = 31
+(_POS, _VEL, _ACC, _JERK, _SNAP, _YAW, _YAW_RATE, _YAW_ACC, _MODE, _RD, _WD,
+ _WD_DOT) = REFERENCE.offsets()
 
 CODE_HOVER = 1
 CODE_HELIX = 2

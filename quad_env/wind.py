@@ -73,31 +73,15 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 FT = 0.3048  #: metres per foot
 MIN_ALTITUDE = 10.0 * FT  #: the low-altitude model's lower end (10 ft); lower altitudes use it
 MIN_AIRSPEED = 0.5  #: smallest airspeed V for the frozen-turbulence time scale (m/s)
-MAX_GUSTS = 4
-
-# ---- packed per-vehicle wind row (float64) ------------------------------------------------------
-W_ON = 0  # 1: any component
-W_CONST = 1  # 3
-W_SIN_AMP = 4  # 3
-W_SIN_OMEGA = 7  # rad/s
-W_SIN_PHASE = 8  # 3
-W_NGUST = 11
-W_GUST = 12  # MAX_GUSTS x (start, duration, ax, ay, az)
-GUSTD = 5
-W_DRY_ON = W_GUST + MAX_GUSTS * GUSTD  # 32
-W_DRY_SIGMA = W_DRY_ON + 1  # 3: sigma_u, sigma_v, sigma_w (m/s)
-W_DRY_L = W_DRY_SIGMA + 3  # 3: L_u, L_v, L_w (m)
-W_DRY_V = W_DRY_L + 3  # airspeed V (m/s)
-W_DRY_DIR = W_DRY_V + 1  # 2: cos, sin of the mean-wind heading
-W_DT = W_DRY_DIR + 2  # sample period (s)
-W_CU = W_DT + 1  # 2: a, b of u_{k+1} = a u_k + b n
-W_CV = W_CU + 2  # 10: second-order filter coefficients (v)
-W_CW = W_CV + 10  # 10: (w)
-W_X = W_CW + 10  # 5: filter states u, v1, v2, w1, w2
-W_OUT = W_X + 5  # 3: the wind in force over the current control period (m/s, NED)
-WIND_DIM = W_OUT + 3
+# the packed per-vehicle wind row (quad_env.records.WIND)
+from quad_env.records import (  # noqa: E402
+    GUSTD, MAX_GUSTS, SECOND_ORDER_FILTER, W_CONST, W_CU, W_CV, W_CW, W_DRY_DIR, W_DRY_L, W_DRY_ON,
+    W_DRY_SIGMA, W_DRY_V, W_DT, W_GUST, W_NGUST, W_ON, W_OUT, W_SIN_AMP, W_SIN_OMEGA, W_SIN_PHASE,
+    W_X, WIND_DIM,
+)
 # offsets inside a second-order coefficient block
-_C_E, _C_HE, _C_Q00, _C_Q10, _C_Q11, _C_Y1, _C_Y2, _C_P00, _C_P10, _C_P11 = range(10)
+_C_E, _C_HE, _C_Q00, _C_Q10, _C_Q11, _C_Y1, _C_Y2, _C_P00, _C_P10, _C_P11 = (
+    SECOND_ORDER_FILTER.offsets())
 
 
 # ---------------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ from quad_env import rng, scenarios, trajectories
 from quad_env import wind as wind_mod
 from quad_env.dynamics import pack_params
 from quad_env.envs import task as T
+from quad_env import records as rec
 from quad_env.envs.registration import RANDOM_TRACK_SCENARIO, ensure_random_track_scenario
 from quad_env.params import QuadrotorParams
 from quad_env.scenarios import ParamEvent, Scenario
@@ -322,11 +323,11 @@ class ObsOptions:
     @property
     def extra_dim(self) -> int:
         """Floats after the 50 base entries."""
-        return (6 * self.preview_steps + 4 * self.action_history
-                + (T.PRIVILEGED_DIM if self.privileged else 0))
+        return rec.optional_blocks(self.preview_steps, self.action_history,
+                                   self.privileged).size
 
     def layout(self) -> dict[str, slice]:
-        return T.obs_layout(self.preview_steps, self.action_history, self.privileged)
+        return rec.obs_layout(self.preview_steps, self.action_history, self.privileged)
 
     @classmethod
     def from_any(cls, value) -> "ObsOptions":
@@ -338,18 +339,18 @@ ensure_random_track_scenario()
 
 def _pack_event(ev: ParamEvent, row: np.ndarray) -> None:
     row[:] = np.nan
-    row[T.EV_TIME] = ev.time
-    row[T.EV_RAMP] = ev.ramp_duration
+    row[rec.EV_TIME] = ev.time
+    row[rec.EV_RAMP] = ev.ramp_duration
     if ev.mass is not None:
-        row[T.EV_MASS] = ev.mass
+        row[rec.EV_MASS] = ev.mass
     if ev.inertia is not None:
-        row[T.EV_J:T.EV_J + 9] = np.asarray(ev.inertia, dtype=np.float64).ravel()
+        row[rec.EV_J:rec.EV_J + 9] = np.asarray(ev.inertia, dtype=np.float64).ravel()
     if ev.k_f is not None:
-        row[T.EV_KF] = ev.k_f
+        row[rec.EV_KF] = ev.k_f
     if ev.k_tau is not None:
-        row[T.EV_KTAU] = ev.k_tau
+        row[rec.EV_KTAU] = ev.k_tau
     if ev.motor_time_constant is not None:
-        row[T.EV_TAU] = ev.motor_time_constant
+        row[rec.EV_TAU] = ev.motor_time_constant
 
 
 #: k_p (rad/s per rad) of the pose-corrected attitude filter (``estimator="pose"``): the
@@ -415,8 +416,8 @@ class EnvConfig:
             sc = sc.replace(params=params)
         if motor_lag is not None:
             sc = sc.replace(motor_time_constant=_num("motor_lag", motor_lag, lo=0.0))
-        if len(sc.events) > T.MAX_EVENTS - 1:
-            raise ValueError(f"at most {T.MAX_EVENTS - 1} parameter events are supported, "
+        if len(sc.events) > rec.MAX_EVENTS - 1:
+            raise ValueError(f"at most {rec.MAX_EVENTS - 1} parameter events are supported, "
                              f"scenario {sc.name!r} has {len(sc.events)}")
         if wind is not None:
             sc = sc.replace(wind=wind_mod.wind_from_any(wind))
@@ -470,9 +471,9 @@ class EnvConfig:
                              f"{', '.join(scenarios.ESTIMATORS)}")
         self.estimator = estimator
         # ---- actions, timing ----
-        if action_type not in T.ACTION_TYPES:
+        if action_type not in rec.ACTION_TYPES:
             raise ValueError(f"unknown action_type {action_type!r}; valid: "
-                             f"{', '.join(T.ACTION_TYPES)}")
+                             f"{', '.join(rec.ACTION_TYPES)}")
         self.action_type = action_type
         ctrl_freq = _num("ctrl_freq", ctrl_freq, positive=True)
         sim_freq = _num("sim_freq", sim_freq, positive=True)
@@ -525,76 +526,46 @@ class EnvConfig:
         self.default_max_episode_steps = -(-self.default_max_episode_steps // self.action_repeat)
         self.position_exp_scale = _num("position_exp_scale", position_exp_scale, positive=True)
         self.obs_layout = self.obs_options.layout()
-        self.obs_dim = T.OBS_DIM + self.obs_options.extra_dim
+        self.obs_dim = rec.OBS_DIM + self.obs_options.extra_dim
         self.obs_low, self.obs_high = self._bounds()
 
     # ------------------------------------------------------------------------------------------
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        hi = np.zeros(T.OBS_DIM)
-        L = T.OBS_LAYOUT
-        hi[L["position_error"]] = self.max_position_error
-        hi[L["velocity_error"]] = self.max_velocity_error
-        hi[L["rotation"]] = 1.0
-        hi[L["body_rates"]] = 1.5 * self.max_body_rate
-        hi[L["ref_acceleration"]] = 50.0
-        hi[L["ref_jerk"]] = 500.0
-        hi[L["ref_snap"]] = 5000.0
-        hi[L["ref_yaw"]] = (100.0, 50.0, 500.0)
-        hi[L["att_ref_rotation"]] = 1.0
-        hi[L["att_ref_rates"]] = 50.0
-        hi[L["att_ref_acc"]] = 1000.0
-        hi[L["attitude_mode"]] = 1.0
-        hi[L["previous_action"]] = 1.0
-        lo = -hi
-        lo[L["attitude_mode"]] = 0.0
-        L = self.obs_layout
-        xhi = np.zeros(self.obs_dim)
-        xlo = np.zeros(self.obs_dim)
-        for name, bound in (("preview_position", 100.0), ("preview_velocity", 100.0),
-                            ("action_history", 1.0), ("privileged_mass", 10.0),
-                            ("privileged_inertia", 10.0), ("privileged_wind", 100.0)):
-            if name in L:
-                xhi[L[name]] = bound
-                xlo[L[name]] = -bound
-        if "privileged" in L:
-            xhi[L["privileged_motor_lag"]] = 10.0
-            xhi[L["privileged_time_to_event"]] = T.PRIVILEGED_TIME_CAP
-        xlo[:T.OBS_DIM] = lo
-        xhi[:T.OBS_DIM] = hi
-        return xlo.astype(np.float32), xhi.astype(np.float32)
+        o = self.obs_options
+        return rec.obs_bounds(self, o.preview_steps, o.action_history, o.privileged)
 
     def pack(self, autoreset: int, max_episode_steps: int | None) -> np.ndarray:
         """The float64 ``cfg`` vector of the kernels (``max_episode_steps`` in env steps), then
         the bounds of the optional observation entries."""
-        e = self.obs_dim - T.OBS_DIM
-        g = np.zeros(T.GD + 2 * e)
-        g[T.GD:T.GD + e] = self.obs_low[T.OBS_DIM:]
-        g[T.GD + e:] = self.obs_high[T.OBS_DIM:]
+        e = self.obs_dim - rec.OBS_DIM
+        g = np.zeros(rec.GD + 2 * e)
+        g[rec.GD:rec.GD + e] = self.obs_low[rec.OBS_DIM:]
+        g[rec.GD + e:] = self.obs_high[rec.OBS_DIM:]
         o = self.obs_options
-        g[T.G_PV_K] = o.preview_steps
-        g[T.G_PV_DT] = o.preview_dt
-        g[T.G_HIST] = o.action_history
-        g[T.G_PRIV] = 1.0 if o.privileged else 0.0
-        g[T.G_REPEAT] = self.action_repeat
-        g[T.G_EXP_SCALE] = self.position_exp_scale
+        g[rec.CFG_PV_K] = o.preview_steps
+        g[rec.CFG_PV_DT] = o.preview_dt
+        g[rec.CFG_HIST] = o.action_history
+        g[rec.CFG_PRIV] = 1.0 if o.privileged else 0.0
+        g[rec.CFG_REPEAT] = self.action_repeat
+        g[rec.CFG_EXP_SCALE] = self.position_exp_scale
         p = self.nominal_params
-        g[T.G_DT] = self.ctrl_dt
-        g[T.G_SUBSTEPS] = self.substeps
-        g[T.G_ACTION] = T.ACTION_TYPES.index(self.action_type)
-        g[T.G_MAXSTEPS] = 0 if max_episode_steps is None else max_episode_steps * self.action_repeat
-        g[T.G_AUTORESET] = autoreset
-        g[T.G_MAX_THRUST] = p.max_thrust
-        g[T.G_MAX_TORQUE:T.G_MAX_TORQUE + 3] = p.max_torque
-        g[T.G_NMIN] = p.rotor_speed_min
-        g[T.G_NMAX] = p.rotor_speed_max
-        g[T.G_JNOM:T.G_JNOM + 9] = p.inertia.ravel()
-        g[T.G_CTBR_RATE:T.G_CTBR_RATE + 3] = self.ctbr_max_rates
-        g[T.G_CTBR_GAIN:T.G_CTBR_GAIN + 3] = self.ctbr_gains
-        pack_params(p, g[T.G_PRM:T.G_PRM + T.PARAM_DIM])
-        g[T.G_SPIN:T.G_SPIN + 4] = p.rotor_spins
+        g[rec.CFG_DT] = self.ctrl_dt
+        g[rec.CFG_SUBSTEPS] = self.substeps
+        g[rec.CFG_ACTION] = rec.ACTION_TYPES.index(self.action_type)
+        g[rec.CFG_MAXSTEPS] = 0 if max_episode_steps is None else max_episode_steps * self.action_repeat
+        g[rec.CFG_AUTORESET] = autoreset
+        g[rec.CFG_MAX_THRUST] = p.max_thrust
+        g[rec.CFG_MAX_TORQUE:rec.CFG_MAX_TORQUE + 3] = p.max_torque
+        g[rec.CFG_NMIN] = p.rotor_speed_min
+        g[rec.CFG_NMAX] = p.rotor_speed_max
+        g[rec.CFG_JNOM:rec.CFG_JNOM + 9] = p.inertia.ravel()
+        g[rec.CFG_CTBR_RATE:rec.CFG_CTBR_RATE + 3] = self.ctbr_max_rates
+        g[rec.CFG_CTBR_GAIN:rec.CFG_CTBR_GAIN + 3] = self.ctbr_gains
+        pack_params(p, g[rec.CFG_PRM:rec.CFG_PRM + rec.PARAM_DIM])
+        g[rec.CFG_SPIN:rec.CFG_SPIN + 4] = p.rotor_spins
         if self.imu is not None:
-            g[T.G_IMU_ON] = 1.0
-            g[T.G_IMU:T.G_IMU + T.IMU_NPARAM] = self.imu.pack(self.ctrl_dt)
+            g[rec.CFG_IMU_ON] = 1.0
+            g[rec.CFG_IMU:rec.CFG_IMU + rec.IMU_NPARAM] = self.imu.pack(self.ctrl_dt)
         if self.estimator == "complementary":
             from quad_env.sensors import (CF_ACCEL_GAIN, CF_ACCEL_GATE, CF_BIAS_GAIN,
                                           CF_BIAS_LIMIT, CF_DT, CF_GRAVITY, CF_HEADING_GAIN)
@@ -606,8 +577,8 @@ class EnvConfig:
             cf[CF_ACCEL_GATE] = 2.0
             cf[CF_GRAVITY] = p.gravity
             cf[CF_BIAS_LIMIT] = math.inf
-            g[T.G_EST] = 1.0
-            g[T.G_CF:T.G_CF + CF_NPARAM] = cf
+            g[rec.CFG_EST] = 1.0
+            g[rec.CFG_CF:rec.CFG_CF + CF_NPARAM] = cf
         elif self.estimator == "pose":
             from quad_env.sensors import (CF_BIAS_GAIN, CF_BIAS_LIMIT, CF_DT, CF_GRAVITY,
                                           CF_HEADING_GAIN)
@@ -617,71 +588,71 @@ class EnvConfig:
             cf[CF_BIAS_GAIN] = POSE_FILTER_GAIN**2 / 4.0  # critically damped bias loop
             cf[CF_GRAVITY] = p.gravity
             cf[CF_BIAS_LIMIT] = 0.5
-            g[T.G_EST] = 2.0
-            g[T.G_CF:T.G_CF + CF_NPARAM] = cf
-        g[T.G_W:T.G_W + T.N_TERMS] = [self.reward_weights[k] for k in T.REWARD_TERMS]
-        g[T.G_MAX_PERR] = self.max_position_error
-        g[T.G_MAX_VERR] = self.max_velocity_error
-        g[T.G_MAX_RATE] = self.max_body_rate
+            g[rec.CFG_EST] = 2.0
+            g[rec.CFG_CF:rec.CFG_CF + CF_NPARAM] = cf
+        g[rec.CFG_W:rec.CFG_W + rec.N_TERMS] = [self.reward_weights[k] for k in rec.REWARD_TERMS]
+        g[rec.CFG_MAX_PERR] = self.max_position_error
+        g[rec.CFG_MAX_VERR] = self.max_velocity_error
+        g[rec.CFG_MAX_RATE] = self.max_body_rate
         if self.ground_altitude is not None:
-            g[T.G_GROUND_ON] = 1.0
-            g[T.G_GROUND_Z] = -self.ground_altitude
-        g[T.G_LOW:T.G_LOW + T.OBS_DIM] = self.obs_low[:T.OBS_DIM].astype(np.float64)
-        g[T.G_HIGH:T.G_HIGH + T.OBS_DIM] = self.obs_high[:T.OBS_DIM].astype(np.float64)
+            g[rec.CFG_GROUND_ON] = 1.0
+            g[rec.CFG_GROUND_Z] = -self.ground_altitude
+        g[rec.CFG_LOW:rec.CFG_LOW + rec.OBS_DIM] = self.obs_low[:rec.OBS_DIM].astype(np.float64)
+        g[rec.CFG_HIGH:rec.CFG_HIGH + rec.OBS_DIM] = self.obs_high[:rec.OBS_DIM].astype(np.float64)
         sc = self.scenario
-        g[T.G_INIT_P:T.G_INIT_P + 3] = sc.initial_position
-        g[T.G_INIT_V:T.G_INIT_V + 3] = sc.initial_velocity
-        g[T.G_INIT_R:T.G_INIT_R + 9] = np.asarray(sc.initial_rotation).ravel()
-        g[T.G_INIT_W:T.G_INIT_W + 3] = sc.initial_body_rates
-        g[T.G_INIT_REF] = 1.0 if self.start_at_reference else 0.0
-        self.wind.pack(self.ctrl_dt, g[T.G_WIND:T.G_WIND + T.W.WIND_DIM])
-        g[T.G_WIND_ON] = 0.0 if self.wind.is_calm else 1.0
+        g[rec.CFG_INIT_P:rec.CFG_INIT_P + 3] = sc.initial_position
+        g[rec.CFG_INIT_V:rec.CFG_INIT_V + 3] = sc.initial_velocity
+        g[rec.CFG_INIT_R:rec.CFG_INIT_R + 9] = np.asarray(sc.initial_rotation).ravel()
+        g[rec.CFG_INIT_W:rec.CFG_INIT_W + 3] = sc.initial_body_rates
+        g[rec.CFG_INIT_REF] = 1.0 if self.start_at_reference else 0.0
+        self.wind.pack(self.ctrl_dt, g[rec.CFG_WIND:rec.CFG_WIND + T.W.WIND_DIM])
+        g[rec.CFG_WIND_ON] = 0.0 if self.wind.is_calm else 1.0
         r = self.randomization
         if r is not None:
-            g[T.G_RAND] = 1.0
-            g[T.G_R_MASS:T.G_R_MASS + 2] = r.mass
-            g[T.G_R_J:T.G_R_J + 2] = r.inertia
-            g[T.G_R_JSPREAD] = r.inertia_spread
-            g[T.G_R_KF:T.G_R_KF + 2] = r.motor_constant
-            g[T.G_R_TAU:T.G_R_TAU + 2] = r.motor_time_constant
-            g[T.G_R_MIN_TW] = r.min_thrust_to_weight
-            g[T.G_R_EV_P] = r.event_probability
-            g[T.G_R_EV_T:T.G_R_EV_T + 2] = r.event_time
-            g[T.G_R_EV_JUMP] = r.event_jump_probability
-            g[T.G_R_EV_RAMP:T.G_R_EV_RAMP + 2] = r.ramp_duration
-            g[T.G_R_INIT:T.G_R_INIT + 4] = (r.position_offset, r.velocity_offset,
+            g[rec.CFG_RAND] = 1.0
+            g[rec.CFG_R_MASS:rec.CFG_R_MASS + 2] = r.mass
+            g[rec.CFG_R_J:rec.CFG_R_J + 2] = r.inertia
+            g[rec.CFG_R_JSPREAD] = r.inertia_spread
+            g[rec.CFG_R_KF:rec.CFG_R_KF + 2] = r.motor_constant
+            g[rec.CFG_R_TAU:rec.CFG_R_TAU + 2] = r.motor_time_constant
+            g[rec.CFG_R_MIN_TW] = r.min_thrust_to_weight
+            g[rec.CFG_R_EV_P] = r.event_probability
+            g[rec.CFG_R_EV_T:rec.CFG_R_EV_T + 2] = r.event_time
+            g[rec.CFG_R_EV_JUMP] = r.event_jump_probability
+            g[rec.CFG_R_EV_RAMP:rec.CFG_R_EV_RAMP + 2] = r.ramp_duration
+            g[rec.CFG_R_INIT:rec.CFG_R_INIT + 4] = (r.position_offset, r.velocity_offset,
                                             r.attitude_offset, r.body_rate_offset)
             if r.wind is not None:
-                g[T.G_R_WIND] = 1.0
-                g[T.G_WIND_ON] = 1.0
-                g[T.G_R_WIND_SPEED:T.G_R_WIND_SPEED + 2] = r.wind
-                g[T.G_R_WIND_ALT] = r.wind_altitude
+                g[rec.CFG_R_WIND] = 1.0
+                g[rec.CFG_WIND_ON] = 1.0
+                g[rec.CFG_R_WIND_SPEED:rec.CFG_R_WIND_SPEED + 2] = r.wind
+                g[rec.CFG_R_WIND_ALT] = r.wind_altitude
         if self.track is not None:
             t = self.track
-            g[T.G_TRACK] = 1.0
-            g[T.G_T_VMAX] = t.v_max
-            g[T.G_T_AMAX] = t.a_max
-            g[T.G_T_P0:T.G_T_P0 + 3] = t.start_position
-            g[T.G_T_YAW0] = t.yaw0
-            g[T.G_T_START] = t.start_time
-            g[T.G_T_EXTENT:T.G_T_EXTENT + 3] = t.extent
-            g[T.G_T_OMIN] = t.omega_min
-            g[T.G_T_OMAX] = t.omega_max
-            g[T.G_T_YAWMAX] = t.yaw_max
-            g[T.G_T_YAWRATE] = t.yaw_rate_max
-            g[T.G_T_IMIN] = t.intensity_min
-            g[T.G_T_FAM:T.G_T_FAM + 3] = t.family_weights
-            g[T.G_T_FSPEED:T.G_T_FSPEED + 2] = t.family_speed
-            g[T.G_T_FACC] = t.family_acceleration
-            g[T.G_T_FSTART:T.G_T_FSTART + 2] = t.family_start_time
-            g[T.G_T_FSCALE:T.G_T_FSCALE + 2] = t.family_size
+            g[rec.CFG_TRACK] = 1.0
+            g[rec.CFG_T_VMAX] = t.v_max
+            g[rec.CFG_T_AMAX] = t.a_max
+            g[rec.CFG_T_P0:rec.CFG_T_P0 + 3] = t.start_position
+            g[rec.CFG_T_YAW0] = t.yaw0
+            g[rec.CFG_T_START] = t.start_time
+            g[rec.CFG_T_EXTENT:rec.CFG_T_EXTENT + 3] = t.extent
+            g[rec.CFG_T_OMIN] = t.omega_min
+            g[rec.CFG_T_OMAX] = t.omega_max
+            g[rec.CFG_T_YAWMAX] = t.yaw_max
+            g[rec.CFG_T_YAWRATE] = t.yaw_rate_max
+            g[rec.CFG_T_IMIN] = t.intensity_min
+            g[rec.CFG_T_FAM:rec.CFG_T_FAM + 3] = t.family_weights
+            g[rec.CFG_T_FSPEED:rec.CFG_T_FSPEED + 2] = t.family_speed
+            g[rec.CFG_T_FACC] = t.family_acceleration
+            g[rec.CFG_T_FSTART:rec.CFG_T_FSTART + 2] = t.family_start_time
+            g[rec.CFG_T_FSCALE:rec.CFG_T_FSCALE + 2] = t.family_size
         else:
             code, coeffs = self.trajectory.encode()
-            g[T.G_CODE] = code
-            g[T.G_COEF:T.G_COEF + T.TRAJ_PARAMS] = coeffs
+            g[rec.CFG_CODE] = code
+            g[rec.CFG_COEF:rec.CFG_COEF + rec.TRAJ_PARAMS] = coeffs
         events = sorted(sc.events, key=lambda e: e.time)  # stable, as scenarios.params_at
-        g[T.G_NEV] = len(events)
-        rows = g[T.G_EV:T.G_EV + T.MAX_EVENTS * T.EVD].reshape(T.MAX_EVENTS, T.EVD)
+        g[rec.CFG_NEV] = len(events)
+        rows = g[rec.CFG_EV:rec.CFG_EV + rec.MAX_EVENTS * rec.EVD].reshape(rec.MAX_EVENTS, rec.EVD)
         for k, ev in enumerate(events):
             _pack_event(ev, rows[k])
         return g
@@ -717,71 +688,62 @@ def warn_late_events(config: "EnvConfig", max_episode_steps: int | None,
 
 
 def _info_templates():
-    Y = T
-    ref = {
-        "position": (Y.Y_REF + 0, 3), "velocity": (Y.Y_REF + 3, 3),
-        "acceleration": (Y.Y_REF + 6, 3), "jerk": (Y.Y_REF + 9, 3), "snap": (Y.Y_REF + 12, 3),
-        "yaw": (Y.Y_REF + 15, 0), "yaw_rate": (Y.Y_REF + 16, 0), "yaw_acc": (Y.Y_REF + 17, 0),
-        "attitude_mode": (Y.Y_REF + 18, 0), "R_d": (Y.Y_REF + 19, 9),
-        "w_d": (Y.Y_REF + 28, 3), "w_d_dot": (Y.Y_REF + 31, 3),
-    }
-    state = {
-        "position": (Y.Y_STATE + 0, 3), "velocity": (Y.Y_STATE + 3, 3),
-        "rotation": (Y.Y_STATE + 6, 9), "body_rates": (Y.Y_STATE + 15, 3),
-        "rotor_speeds": (Y.Y_STATE + 18, 4),
-    }
+    """info key -> (offset in Y, width; 0: a scalar) of the plant state and the reference."""
+    def fields(record, start, names):
+        return {key: (start + record.offset(name),
+                      0 if record.field(name).size == 1 else record.field(name).size)
+                for key, name in names}
+    ref = fields(rec.REFERENCE, rec.Y_REF, [
+        ("position", "position"), ("velocity", "velocity"), ("acceleration", "acceleration"),
+        ("jerk", "jerk"), ("snap", "snap"), ("yaw", "yaw"), ("yaw_rate", "yaw_rate"),
+        ("yaw_acc", "yaw_acc"), ("attitude_mode", "attitude_mode"), ("R_d", "att_rotation"),
+        ("w_d", "att_rates"), ("w_d_dot", "att_acc")])
+    state = fields(rec.PLANT_STATE, rec.Y_STATE, [(n, n) for n in rec.PLANT_STATE.names])
     return state, ref
 
 
 _STATE_FIELDS, _REF_FIELDS = _info_templates()
-_REASONS = np.array(T.TERMINATION_REASONS, dtype=object)
+_REASONS = np.array(rec.TERMINATION_REASONS, dtype=object)
 
 
-_J, _W, _PE = T.Y_J, T.Y_WRENCH, T.Y_PERR
-_S, _R = T.Y_STATE, T.Y_REF
-_Q = T.Y_REF + 15  # yaw, yaw_rate, yaw_acc, attitude_mode
-_TERMS = slice(T.Y_TERMS, T.Y_TERMS + T.N_TERMS)
+_J, _W, _PE = rec.Y_J, rec.Y_WRENCH, rec.Y_PERR
+_TERMS = slice(rec.Y_TERMS, rec.Y_TERMS + rec.N_TERMS)
+
+
+def _single_views(fields: dict[str, tuple[int, int]]):
+    """[(key, start, stop, kind)] of a template; kind 0: a scalar, 1: a vector, 2: a 3x3."""
+    return [(k, o, o + max(w, 1), 0 if w == 0 else (2 if w == 9 else 1))
+            for k, (o, w) in fields.items()]
+
+
+_STATE_VIEWS = _single_views(_STATE_FIELDS)
+_REF_VIEWS = _single_views(_REF_FIELDS)
+
+
+def _single_group(y: np.ndarray, v: list, views) -> dict[str, Any]:
+    return {k: (v[a] if kind == 0 else y[a:b] if kind == 1 else y[a:b].reshape(3, 3))
+            for k, a, b, kind in views}
 
 
 def single_info(Y: np.ndarray) -> dict[str, Any]:
     """The ``info`` dict of a one-vehicle output ``Y`` (1, YD), not reused afterwards: the
-    arrays in the dict are views of it. (Plain slicing: the cheapest way to make ~20 views.)"""
+    arrays in the dict are views of it."""
     y = Y[0]
     v = y.tolist()
-    S, R, q = _S, _R, _Q
     return {
-        "reward_terms": dict(zip(T.REWARD_TERMS, v[_TERMS])),
-        "termination": T.TERMINATION_REASONS[int(v[T.Y_CODE])],
-        "time": v[T.Y_TIME],
-        "true_mass": v[T.Y_MASS],
+        "reward_terms": dict(zip(rec.REWARD_TERMS, v[_TERMS])),
+        "termination": rec.TERMINATION_REASONS[int(v[rec.Y_CODE])],
+        "time": v[rec.Y_TIME],
+        "true_mass": v[rec.Y_MASS],
         "true_inertia": y[_J:_J + 9].reshape(3, 3),
         "applied_wrench": y[_W:_W + 4],
-        "saturated": v[T.Y_SAT] != 0.0,
+        "saturated": v[rec.Y_SAT] != 0.0,
         "position_error": y[_PE:_PE + 3],
-        "state": {
-            "position": y[S:S + 3],
-            "velocity": y[S + 3:S + 6],
-            "rotation": y[S + 6:S + 15].reshape(3, 3),
-            "body_rates": y[S + 15:S + 18],
-            "rotor_speeds": y[S + 18:S + 22],
-        },
-        "reference": {
-            "position": y[R:R + 3],
-            "velocity": y[R + 3:R + 6],
-            "acceleration": y[R + 6:R + 9],
-            "jerk": y[R + 9:R + 12],
-            "snap": y[R + 12:R + 15],
-            "yaw": v[q],
-            "yaw_rate": v[q + 1],
-            "yaw_acc": v[q + 2],
-            "attitude_mode": v[q + 3],
-            "R_d": y[R + 19:R + 28].reshape(3, 3),
-            "w_d": y[R + 28:R + 31],
-            "w_d_dot": y[R + 31:R + 34],
-        },
-        "wind": y[T.Y_WIND:T.Y_WIND + 3],
-        "aero_force": y[T.Y_AERO:T.Y_AERO + 3],
-        "aero_torque": y[T.Y_AERO + 3:T.Y_AERO + 6],
+        "state": _single_group(y, v, _STATE_VIEWS),
+        "reference": _single_group(y, v, _REF_VIEWS),
+        "wind": y[rec.Y_WIND:rec.Y_WIND + 3],
+        "aero_force": y[rec.Y_AERO:rec.Y_AERO + 3],
+        "aero_torque": y[rec.Y_AERO + 3:rec.Y_AERO + 6],
     }
 
 
@@ -806,22 +768,22 @@ def vector_info(Y: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
     """Gymnasium vector ``info`` (the layout ``SyncVectorEnv`` builds from the single envs'
     infos): every key has an (N, ...) array and a boolean ``_key`` mask; ``mask`` (read-only,
     shared by all keys) says which sub-envs reported. Rows outside ``mask`` must be zero."""
-    c = Y[:, T.Y_CODE]
+    c = Y[:, rec.Y_CODE]
     names = _REASONS[c.astype(np.intp)] if c.any() else np.full(Y.shape[0], None, dtype=object)
     d = {
-        "reward_terms": {name: Y[:, T.Y_TERMS + k] for k, name in enumerate(T.REWARD_TERMS)},
+        "reward_terms": {name: Y[:, rec.Y_TERMS + k] for k, name in enumerate(rec.REWARD_TERMS)},
         "termination": names,
-        "time": Y[:, T.Y_TIME],
-        "true_mass": Y[:, T.Y_MASS],
-        "true_inertia": _vfield(Y, T.Y_J, 9),
-        "applied_wrench": Y[:, T.Y_WRENCH:T.Y_WRENCH + 4],
-        "saturated": Y[:, T.Y_SAT] != 0.0,
-        "position_error": Y[:, T.Y_PERR:T.Y_PERR + 3],
+        "time": Y[:, rec.Y_TIME],
+        "true_mass": Y[:, rec.Y_MASS],
+        "true_inertia": _vfield(Y, rec.Y_J, 9),
+        "applied_wrench": Y[:, rec.Y_WRENCH:rec.Y_WRENCH + 4],
+        "saturated": Y[:, rec.Y_SAT] != 0.0,
+        "position_error": Y[:, rec.Y_PERR:rec.Y_PERR + 3],
         "state": {k: _vfield(Y, o, w) for k, (o, w) in _STATE_FIELDS.items()},
         "reference": {k: _vfield(Y, o, w) for k, (o, w) in _REF_FIELDS.items()},
-        "wind": Y[:, T.Y_WIND:T.Y_WIND + 3],
-        "aero_force": Y[:, T.Y_AERO:T.Y_AERO + 3],
-        "aero_torque": Y[:, T.Y_AERO + 3:T.Y_AERO + 6],
+        "wind": Y[:, rec.Y_WIND:rec.Y_WIND + 3],
+        "aero_force": Y[:, rec.Y_AERO:rec.Y_AERO + 3],
+        "aero_torque": Y[:, rec.Y_AERO + 3:rec.Y_AERO + 6],
     }
     return _with_masks(d, mask)
 
@@ -846,10 +808,10 @@ class BatchCore:
         self.max_episode_steps = max_episode_steps
         self.cfg = config.pack(autoreset, max_episode_steps)
         # the action history (ObsOptions.action_history) follows the fixed per-vehicle record
-        self.X = np.zeros((n, T.XD + 4 * config.obs_options.action_history))
-        self.C = np.zeros((n, T.CD), dtype=np.uint64)
+        self.X = np.zeros((n, rec.XD + 4 * config.obs_options.action_history))
+        self.C = np.zeros((n, rec.CD), dtype=np.uint64)
         self.act = np.zeros((n, 4))
-        self.U = np.zeros((n, T.UD))
+        self.U = np.zeros((n, rec.UD))
         self._flags = (np.empty(n), np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_))
         self.keyed = np.zeros(n, dtype=bool)
         self.was_reset = np.zeros(n, dtype=bool)
@@ -857,7 +819,7 @@ class BatchCore:
         same = autoreset == T.AR_SAME
         self.obs_dim = config.obs_dim
         self.fobs = np.zeros((n if same else 1, self.obs_dim), dtype=np.float32)
-        self.fY = np.zeros((n if same else 1, T.YD))
+        self.fY = np.zeros((n if same else 1, rec.YD))
         self._parallel = n >= T.PARALLEL_MIN
         # large outputs come from small pools of buffers that nothing outside references any
         # more (as good as fresh arrays, without the page faults of new megabytes every step)
@@ -882,10 +844,10 @@ class BatchCore:
         n = self.n
         if self._pools is None:
             obs = np.empty((n, self.obs_dim), dtype=np.float32)
-            Y = np.empty((n, T.YD))
+            Y = np.empty((n, rec.YD))
         else:
             obs = self._take(0, (n, self.obs_dim), np.float32)
-            Y = self._take(1, (n, T.YD), np.float64)
+            Y = self._take(1, (n, rec.YD), np.float64)
         if fresh_flags:
             rew = np.empty(n)
             term = np.empty(n, dtype=np.bool_)
@@ -910,24 +872,24 @@ class BatchCore:
         for i in np.flatnonzero(mask):
             s = seeds[i]
             if s is not None:
-                C[i, T.C_KEY] = rng.seed_to_key(s)
-                C[i, T.C_EPISODE] = 0
+                C[i, rec.C_KEY] = rng.seed_to_key(s)
+                C[i, rec.C_EPISODE] = 0
                 self.keyed[i] = True
             elif not self.keyed[i]:
-                C[i, T.C_KEY] = rng.seed_to_key(None, np_random)
-                C[i, T.C_EPISODE] = 0
+                C[i, rec.C_KEY] = rng.seed_to_key(None, np_random)
+                C[i, rec.C_EPISODE] = 0
                 self.keyed[i] = True
             else:
-                C[i, T.C_EPISODE] += np.uint64(1)
+                C[i, rec.C_EPISODE] += np.uint64(1)
 
     def set_counters_fast(self, seed: int) -> None:
         """All vehicles: keys ``seed + i`` (as ``set_counters`` with seeds ``seed + i``)."""
         n = self.n
         if 0 <= seed and seed + n < 2**63:
-            self.C[:, T.C_KEY] = np.arange(seed, seed + n, dtype=np.uint64)
+            self.C[:, rec.C_KEY] = np.arange(seed, seed + n, dtype=np.uint64)
         else:
-            self.C[:, T.C_KEY] = [rng.seed_to_key(seed + i) for i in range(n)]
-        self.C[:, T.C_EPISODE] = 0
+            self.C[:, rec.C_KEY] = [rng.seed_to_key(seed + i) for i in range(n)]
+        self.C[:, rec.C_EPISODE] = 0
         self.keyed[:] = True
 
     def reset(self, mask: np.ndarray | None, initial_state: Mapping | None):
@@ -998,15 +960,11 @@ class BatchCore:
 
     def _override_state(self, idx: np.ndarray, init: Mapping[str, np.ndarray]) -> None:
         k = len(idx)
-        s = T.X_STATE
-        if "position" in init:
-            self.X[idx, s:s + 3] = init["position"]
-        if "velocity" in init:
-            self.X[idx, s + 3:s + 6] = init["velocity"]
-        if "rotation" in init:
-            self.X[idx, s + 6:s + 15] = init["rotation"].reshape(k, 9)
-        if "body_rates" in init:
-            self.X[idx, s + 15:s + 18] = init["body_rates"]
+        for name in ("position", "velocity", "rotation", "body_rates"):
+            if name in init:
+                sl = rec.PLANT_STATE.slice(name)
+                self.X[idx, rec.X_STATE + sl.start:rec.X_STATE + sl.stop] = (
+                    np.asarray(init[name]).reshape(k, sl.stop - sl.start))
 
     # ---- curriculum (shared settings changed between steps) -------------------------------
     def set_curriculum(self, reward_weights: Mapping[str, float] | None = None,
@@ -1018,23 +976,23 @@ class BatchCore:
         g = self.cfg
         if reward_weights is not None:
             for k, v in reward_weights.items():
-                if k not in T.REWARD_TERMS:
-                    raise ValueError(f"unknown reward weight {k!r}; known: {list(T.REWARD_TERMS)}")
-                g[T.G_W + T.REWARD_TERMS.index(k)] = _num(f"reward_weights[{k!r}]", v)
+                if k not in rec.REWARD_TERMS:
+                    raise ValueError(f"unknown reward weight {k!r}; known: {list(rec.REWARD_TERMS)}")
+                g[rec.CFG_W + rec.REWARD_TERMS.index(k)] = _num(f"reward_weights[{k!r}]", v)
         if aggressiveness is not None:
             a = _num("aggressiveness", aggressiveness, lo=0.05, hi=1.0)
             t = self.config.track
             if t is None:
                 raise ValueError("aggressiveness needs random tracks (track_options)")
             lo, hi = t.family_speed
-            g[T.G_T_FSPEED + 1] = lo + a * (hi - lo)
-            g[T.G_T_FACC] = a * t.family_acceleration
-            g[T.G_T_VMAX] = a * t.v_max
-            g[T.G_T_AMAX] = a * t.a_max
+            g[rec.CFG_T_FSPEED + 1] = lo + a * (hi - lo)
+            g[rec.CFG_T_FACC] = a * t.family_acceleration
+            g[rec.CFG_T_VMAX] = a * t.v_max
+            g[rec.CFG_T_AMAX] = a * t.a_max
 
     # ---- action scaling (nominal airframe) ------------------------------------------------
     def measured_rates(self) -> np.ndarray:
-        return self.X[:, T.X_GYRO:T.X_GYRO + 3]
+        return self.X[:, rec.X_GYRO:rec.X_GYRO + 3]
 
     def action_to_wrench(self, a: np.ndarray, w_meas: np.ndarray):
         """(k, 4) normalized actions -> thrust (k,) N and torque (k, 3) N m (see the envs)."""
@@ -1043,15 +1001,15 @@ class BatchCore:
         at = self.config.action_type
         if at == "motor_speeds":
             p = self.config.nominal_params
-            n = g[T.G_NMIN] + 0.5 * (a + 1.0) * (g[T.G_NMAX] - g[T.G_NMIN])
+            n = g[rec.CFG_NMIN] + 0.5 * (a + 1.0) * (g[rec.CFG_NMAX] - g[rec.CFG_NMIN])
             w = (p.k_f * n * n) @ p.allocation_matrix.T
             return w[:, 0], w[:, 1:]
-        f = 0.5 * (a[:, 0] + 1.0) * g[T.G_MAX_THRUST]
+        f = 0.5 * (a[:, 0] + 1.0) * g[rec.CFG_MAX_THRUST]
         if at == "thrust_torque":
-            return f, a[:, 1:] * g[T.G_MAX_TORQUE:T.G_MAX_TORQUE + 3]
+            return f, a[:, 1:] * g[rec.CFG_MAX_TORQUE:rec.CFG_MAX_TORQUE + 3]
         J = self.config.nominal_params.inertia
-        wc = a[:, 1:] * g[T.G_CTBR_RATE:T.G_CTBR_RATE + 3]
-        e = g[T.G_CTBR_GAIN:T.G_CTBR_GAIN + 3] * (wc - w_meas)
+        wc = a[:, 1:] * g[rec.CFG_CTBR_RATE:rec.CFG_CTBR_RATE + 3]
+        e = g[rec.CFG_CTBR_GAIN:rec.CFG_CTBR_GAIN + 3] * (wc - w_meas)
         tau = e @ J.T + np.cross(w_meas, w_meas @ J.T)
         return f, tau
 
@@ -1069,15 +1027,15 @@ class BatchCore:
                                  np.broadcast_to(tau, (k, 3))], axis=1)
             fi = np.clip(wr @ p.allocation_inverse.T, p.rotor_thrust_min, p.rotor_thrust_max)
             n = np.sqrt(fi / p.k_f)
-            out[:] = 2.0 * (n - g[T.G_NMIN]) / (g[T.G_NMAX] - g[T.G_NMIN]) - 1.0
+            out[:] = 2.0 * (n - g[rec.CFG_NMIN]) / (g[rec.CFG_NMAX] - g[rec.CFG_NMIN]) - 1.0
         else:
-            out[:, 0] = 2.0 * f / g[T.G_MAX_THRUST] - 1.0
+            out[:, 0] = 2.0 * f / g[rec.CFG_MAX_THRUST] - 1.0
             if at == "thrust_torque":
-                out[:, 1:] = tau / g[T.G_MAX_TORQUE:T.G_MAX_TORQUE + 3]
+                out[:, 1:] = tau / g[rec.CFG_MAX_TORQUE:rec.CFG_MAX_TORQUE + 3]
             else:
                 J = self.config.nominal_params.inertia
                 h = tau - np.cross(w_meas, w_meas @ J.T)
                 e = np.linalg.solve(J, h.T).T
-                wc = w_meas + e / g[T.G_CTBR_GAIN:T.G_CTBR_GAIN + 3]
-                out[:, 1:] = wc / g[T.G_CTBR_RATE:T.G_CTBR_RATE + 3]
+                wc = w_meas + e / g[rec.CFG_CTBR_GAIN:rec.CFG_CTBR_GAIN + 3]
+                out[:, 1:] = wc / g[rec.CFG_CTBR_RATE:rec.CFG_CTBR_RATE + 3]
         return np.clip(out, -1.0, 1.0).astype(np.float32)

@@ -9,12 +9,14 @@ import numpy as np
 from gymnasium import spaces
 
 from quad_env.envs import task as T
+
+from quad_env import records as rec
 from quad_env.envs.core import BatchCore, EnvConfig, check_seed, single_info, warn_late_events
 from quad_env.params import QuadrotorParams
 
 __all__ = ["QuadrotorEnv", "OBS_LAYOUT"]
 
-OBS_LAYOUT = dict(T.OBS_LAYOUT)
+OBS_LAYOUT = dict(rec.OBS_LAYOUT)
 
 _DOC_COMMON = r"""
     ## Action Space
@@ -315,7 +317,7 @@ class QuadrotorEnv(gym.Env):
         core = self._core
         core.act[0] = a
         obs, Y, rew, term, _ = core.run(core.ops_step, core.act, fresh_flags=False)
-        if term[0] and Y[0, T.Y_CODE] == T.TERM_INVALID:
+        if term[0] and Y[0, rec.Y_CODE] == T.TERM_INVALID:
             raise ValueError(f"action must be finite, got {a.tolist()}")
         return obs[0], float(rew[0]), bool(term[0]), False, single_info(Y)
 

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from quad_env.envs import task as T
+
+from quad_env import records
 from quad_env.trajectories import TRAJ_OUT, TRAJ_PARAMS, eval_traj_into
 
 __all__ = ["Renderer"]
@@ -39,12 +40,12 @@ class Renderer:
 
     def draw_vehicle(self, core, i: int) -> np.ndarray:
         x = core.X[i]
-        s = T.X_STATE
-        p = x[s:s + 3]
-        R = x[s + 6:s + 15].reshape(3, 3)
-        t = float(core.C[i, T.C_STEP]) * core.config.ctrl_dt
-        code = int(x[T.X_CODE])
-        coeffs = np.ascontiguousarray(x[T.X_COEF:T.X_COEF + TRAJ_PARAMS])
+        s = records.X_STATE
+        p = x[s + records.S_POS:s + records.S_POS + 3]
+        R = x[s + records.S_ROT:s + records.S_ROT + 9].reshape(3, 3)
+        t = float(core.C[i, records.C_STEP]) * core.config.ctrl_dt
+        code = int(x[records.X_CODE])
+        coeffs = np.ascontiguousarray(x[records.X_COEF:records.X_COEF + TRAJ_PARAMS])
         times = np.linspace(max(0.0, t - self.window), t + self.window, 101)
         path = np.empty((times.size, TRAJ_OUT))
         for k, tk in enumerate(times):
@@ -52,7 +53,7 @@ class Renderer:
         ref_now = np.empty(TRAJ_OUT)
         eval_traj_into(code, coeffs, t, ref_now)
         rotors = np.asarray(core.config.nominal_params.rotor_positions)
-        self.last_reference_path = (times, path[:, 0:3].copy())
+        self.last_reference_path = (times, path[:, records.REFERENCE.slice("position")].copy())
         # the vehicle's own recent path (a new episode, or time going back, restarts it)
         if self._trail and t <= self._trail[-1][0]:
             self._trail.clear()

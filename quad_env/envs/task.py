@@ -47,35 +47,37 @@ import numpy as np
 from quad_env import threads as _threads
 from quad_env import rng
 from quad_env import wind as W
-from quad_env.dynamics import (
-    MODE_ROTOR_SPEEDS,
-    MODE_WRENCH,
-    P_A,
-    P_AERO,
-    P_AINV,
-    P_DRAG,
-    P_G,
-    P_J,
-    P_JINV,
-    P_KF,
-    P_KTAU,
-    P_MASS,
-    P_NMAX,
-    P_TAU,
-    PARAM_DIM,
-    STATE_DIM,
-    advance_vehicle,
+from quad_env.dynamics import MODE_ROTOR_SPEEDS, MODE_WRENCH, advance_vehicle
+from quad_env.records import (  # every packed layout, declared once
+    PRV_MASS, PRV_INERTIA, PRV_MOTOR_LAG, PRV_TIME_TO_EVENT, PRV_WIND,
+    X_POS, X_VEL, X_ROT, X_RATE, X_ROTOR, REF_O_POS, REF_O_VEL, REF_O_ACC, REF_O_MODE, REF_O_RD,
+    T_ALIVE, T_TERMINATION, T_POSITION, T_VELOCITY, T_ATTITUDE, T_SMOOTHNESS, T_POSITION_SQUARED, T_POSITION_EXP,
+    B_J, B_KF, B_KTAU, B_MASS, B_TAU, CFG_ACTION, CFG_AUTORESET, CFG_CF, CFG_CODE, CFG_COEF,
+    CFG_CTBR_GAIN, CFG_CTBR_RATE, CFG_DT, CFG_EST, CFG_EV, CFG_EXP_SCALE, CFG_GROUND_ON,
+    CFG_GROUND_Z, CFG_HIGH, CFG_HIST, CFG_IMU, CFG_IMU_ON, CFG_INIT_P, CFG_INIT_R, CFG_INIT_REF,
+    CFG_INIT_V, CFG_INIT_W, CFG_JNOM, CFG_LOW, CFG_MAXSTEPS, CFG_MAX_PERR, CFG_MAX_RATE,
+    CFG_MAX_THRUST, CFG_MAX_TORQUE, CFG_MAX_VERR, CFG_NEV, CFG_NMAX, CFG_NMIN, CFG_PRIV, CFG_PRM,
+    CFG_PV_DT, CFG_PV_K, CFG_RAND, CFG_REPEAT, CFG_R_EV_JUMP, CFG_R_EV_P, CFG_R_EV_RAMP,
+    CFG_R_EV_T, CFG_R_INIT, CFG_R_J, CFG_R_JSPREAD, CFG_R_KF, CFG_R_MASS, CFG_R_MIN_TW, CFG_R_TAU,
+    CFG_R_WIND, CFG_R_WIND_ALT, CFG_R_WIND_SPEED, CFG_SPIN, CFG_SUBSTEPS, CFG_TRACK, CFG_T_AMAX,
+    CFG_T_EXTENT, CFG_T_FACC, CFG_T_FAM, CFG_T_FSCALE, CFG_T_FSPEED, CFG_T_FSTART, CFG_T_IMIN,
+    CFG_T_OMAX, CFG_T_OMIN, CFG_T_P0, CFG_T_START, CFG_T_VMAX, CFG_T_YAW0, CFG_T_YAWMAX,
+    CFG_T_YAWRATE, CFG_W, CFG_WIND, CFG_WIND_ON, CF_NPARAM, C_DONE, C_EPISODE, C_KEY, C_STEP, EVD,
+    EV_J, EV_KF, EV_KTAU, EV_MASS, EV_RAMP, EV_TAU, EV_TIME, GD, IMU_NPARAM, IMU_NSTATE,
+    MAX_EVENTS, N_TERMS, OBS_DIM, O_ACC, O_MODE, O_PERR, O_PREV, O_RATES, O_RD, O_ROT, O_VERR,
+    PARAM_DIM, PRIVILEGED_TIME_CAP, P_A, P_AERO, P_AINV, P_DRAG, P_G, P_J, P_JINV, P_KF, P_KTAU,
+    P_MASS, P_NMAX, P_TAU, STATE_DIM, TRAJ_OUT, TRAJ_PARAMS, U_CMD, U_FE, U_NCMD,
+    U_TE, XD, X_ACC, X_AERO, X_BASE, X_BHAT, X_CODE, X_COEF, X_EV, X_GYRO, X_IMU, X_NEV, X_PREV,
+    X_PRM, X_RHAT, X_SAT, X_SF, X_STATE, X_WALK, X_WIND, X_WRENCH, YD, Y_AERO, Y_CODE, Y_J, Y_MASS,
+    Y_PERR, Y_REF, Y_REWARD, Y_SAT, Y_STATE, Y_TERMS, Y_TIME, Y_WIND, Y_WRENCH, Field, Record,
 )
 from quad_env.rng import STREAM_EVENTS, STREAM_INITIAL, STREAM_RANDOMIZE, STREAM_TRACK
-from quad_env.sensors import (CF_NPARAM, IMU_NPARAM, IMU_NSTATE, cf_update_into, imu_measure_into,
-                              pose_cf_update_into)
+from quad_env.sensors import cf_update_into, imu_measure_into, pose_cf_update_into
 from quad_env.so3 import exp_into
 from quad_env.trajectories import (
     CODE_FIGURE8,
     CODE_HELIX,
     CODE_RANDOM_SMOOTH,
-    TRAJ_OUT,
-    TRAJ_PARAMS,
     eval_traj_into,
 )
 
@@ -94,251 +96,30 @@ except ImportError:  # pragma: no cover - the trajectories module changed
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
 
-class _Layout:
-    """Sequential offsets for a packed float array."""
-
-    def __init__(self) -> None:
-        self.size = 0
-
-    def __call__(self, n: int) -> int:
-        o = self.size
-        self.size += n
-        return o
-
-
-# ---------------------------------------------------------------------------------------------
-# Observation layout (DESIGN.md), float32
-# ---------------------------------------------------------------------------------------------
-O_PERR, O_VERR, O_ROT, O_RATES = 0, 3, 6, 15
-O_ACC, O_JERK, O_SNAP, O_YAW = 18, 21, 24, 27
-O_RD, O_WD, O_WDD, O_MODE, O_PREV = 30, 39, 42, 45, 46
-OBS_DIM = 50
-
-OBS_LAYOUT = {
-    "position_error": slice(0, 3),
-    "velocity_error": slice(3, 6),
-    "rotation": slice(6, 15),
-    "body_rates": slice(15, 18),
-    "ref_acceleration": slice(18, 21),
-    "ref_jerk": slice(21, 24),
-    "ref_snap": slice(24, 27),
-    "ref_yaw": slice(27, 30),
-    "att_ref_rotation": slice(30, 39),
-    "att_ref_rates": slice(39, 42),
-    "att_ref_acc": slice(42, 45),
-    "attitude_mode": slice(45, 46),
-    "previous_action": slice(46, 50),
-}
-
-# Optional observation blocks (``core.ObsOptions``, off by default), appended after the 50 base
-# entries in this order; ``obs_layout`` names every entry. The privileged block comes last so
-# that an asymmetric actor-critic can hide it from the actor (``train.policies``).
-PRIVILEGED_FIELDS = (
-    ("privileged_mass", 1),  # log(m / m_nominal) of the true mass in force
-    ("privileged_inertia", 3),  # log(J_kk / J_nominal_kk), diagonal
-    ("privileged_motor_lag", 1),  # motor time constant in force (s)
-    ("privileged_time_to_event", 1),  # time to the next parameter event (s), capped
-    ("privileged_wind", 3),  # the wind in force over the last control period (m/s, inertial NED)
-)
-PRIVILEGED_DIM = 9
-PRIVILEGED_TIME_CAP = 30.0  # s: the value when no event is ahead
-
-
-def obs_layout(preview_steps: int = 0, action_history: int = 0,
-               privileged: bool = False) -> dict[str, slice]:
-    """The observation layout (name -> slice) with the optional blocks: ``preview_position``
-    and ``preview_velocity`` (3 per preview point, body frame), ``action_history`` (4 per past
-    action, most recent first), then the ``privileged`` block (one slice over all of it, and one
-    per field of ``PRIVILEGED_FIELDS``). With no option on it is ``OBS_LAYOUT``."""
-    out = dict(OBS_LAYOUT)
-    o = OBS_DIM
-    k = int(preview_steps)
-    h = int(action_history)
-    if k > 0:
-        out["preview_position"] = slice(o, o + 3 * k)
-        out["preview_velocity"] = slice(o + 3 * k, o + 6 * k)
-        o += 6 * k
-    if h > 0:
-        out["action_history"] = slice(o, o + 4 * h)
-        o += 4 * h
-    if privileged:
-        out["privileged"] = slice(o, o + PRIVILEGED_DIM)
-        for name, n in PRIVILEGED_FIELDS:
-            out[name] = slice(o, o + n)
-            o += n
-    return out
-
 # ---------------------------------------------------------------------------------------------
 # Codes
 # ---------------------------------------------------------------------------------------------
 OP_STEP, OP_RESET, OP_OBSERVE, OP_REMEASURE = 0, 1, 2, 3
 AR_NEXT, AR_SAME, AR_DISABLED = 0, 1, 2
 ACT_THRUST_TORQUE, ACT_MOTOR_SPEEDS, ACT_CTBR = 0, 1, 2
-ACTION_TYPES = ("thrust_torque", "motor_speeds", "ctbr")
 
 TERM_NONE, TERM_NON_FINITE, TERM_CRASH, TERM_BODY_RATE, TERM_OUT_OF_BOUNDS, TERM_INVALID = range(6)
-TERMINATION_REASONS = (None, "non_finite", "crash", "body_rate_limit", "out_of_bounds",
-                       "invalid_action")
 
-REWARD_TERMS = ("alive", "position", "velocity", "attitude", "smoothness", "termination",
-                "position_squared", "position_exp")
-N_TERMS = 8
-T_TERMINATION = 5  # index of the termination term (not averaged over held control periods)
 
-# ---------------------------------------------------------------------------------------------
-# Event table rows (per vehicle, MAX_EVENTS rows of EVD floats; NaN = field not changed)
-# ---------------------------------------------------------------------------------------------
-MAX_EVENTS = 8
-EV_TIME, EV_RAMP, EV_MASS, EV_J, EV_KF, EV_KTAU, EV_TAU = 0, 1, 2, 3, 12, 13, 14
-EVD = 15
-
-# ---------------------------------------------------------------------------------------------
-# Per-vehicle persistent data X (float64)
-# ---------------------------------------------------------------------------------------------
-_x = _Layout()
-# hot data first (touched every step), cold data (event table, t = 0 values) last
-X_STATE = _x(STATE_DIM)  # p v R w n (dynamics layout)
-X_PRM = _x(PARAM_DIM)  # true parameters in force (dynamics layout)
-X_NEV = _x(1)
-X_SAT = _x(1)
-X_WRENCH = _x(4)
-X_SF = _x(3)  # true specific force at the end of the last period
-X_ACC = _x(3)  # accelerometer reading (or true specific force)
-X_GYRO = _x(3)  # body rates as observed (gyro - bias estimate, or true)
-X_PREV = _x(4)  # previous (clipped) action
-X_WALK = _x(IMU_NSTATE)
-X_BHAT = _x(3)
-X_RHAT = _x(9)
-X_CODE = _x(1)
-X_COEF = _x(TRAJ_PARAMS)
-X_IMU = _x(IMU_NPARAM)
-X_BASE = _x(13)  # values at t = 0: mass, J(9), k_f, k_tau, tau_motor
-X_EV = _x(MAX_EVENTS * EVD)
-X_AERO = _x(6)  # aerodynamic force and moment (body) at the end of the last period
-X_WIND = _x(W.WIND_DIM)  # the vehicle's wind row (quad_env.wind)
-XD = _x.size
-
-B_MASS, B_J, B_KF, B_KTAU, B_TAU = 0, 1, 10, 11, 12
-
-# plant inputs U (float64 per vehicle; kernel argument)
-U_CMD, U_FE, U_TE, U_NCMD = 0, 4, 7, 10
-UD = 14
-
-# counters C (uint64)
-C_KEY, C_EPISODE, C_STEP, C_DONE = 0, 1, 2, 3
-CD = 4
-
-# ---------------------------------------------------------------------------------------------
-# Outputs Y (float64 per vehicle, what info reports)
-# ---------------------------------------------------------------------------------------------
-_y = _Layout()
-Y_REWARD = _y(1)
-Y_TERMS = _y(N_TERMS)
-Y_CODE = _y(1)
-Y_TIME = _y(1)
-Y_MASS = _y(1)
-Y_J = _y(9)
-Y_WRENCH = _y(4)
-Y_SAT = _y(1)
-Y_PERR = _y(3)
-Y_STATE = _y(STATE_DIM)
-Y_REF = _y(TRAJ_OUT)
-Y_WIND = _y(3)
-Y_AERO = _y(6)
-YD = _y.size
-
-# ---------------------------------------------------------------------------------------------
-# Shared configuration cfg (float64)
-# ---------------------------------------------------------------------------------------------
-_g = _Layout()
-G_DT = _g(1)
-G_SUBSTEPS = _g(1)
-G_ACTION = _g(1)
-G_MAXSTEPS = _g(1)  # 0: no truncation
-G_AUTORESET = _g(1)
-G_MAX_THRUST = _g(1)  # nominal
-G_MAX_TORQUE = _g(3)  # nominal
-G_NMIN = _g(1)
-G_NMAX = _g(1)
-G_JNOM = _g(9)
-G_CTBR_RATE = _g(3)  # max body-rate command (rad/s)
-G_CTBR_GAIN = _g(3)  # inner loop gain (1/s)
-G_PRM = _g(PARAM_DIM)  # true airframe at t = 0 before randomization
-G_SPIN = _g(4)  # rotor spin directions s_i
-G_IMU_ON = _g(1)
-G_IMU = _g(IMU_NPARAM)
-G_EST = _g(1)  # 1: complementary filter, 2: pose-corrected filter
-G_CF = _g(CF_NPARAM)
-G_W = _g(N_TERMS)  # reward weights (alive, position, velocity, attitude, smoothness, crash, |e|^2)
-G_MAX_PERR = _g(1)
-G_MAX_VERR = _g(1)
-G_MAX_RATE = _g(1)
-G_GROUND_ON = _g(1)
-G_GROUND_Z = _g(1)
-G_LOW = _g(OBS_DIM)
-G_HIGH = _g(OBS_DIM)
-G_INIT_P = _g(3)
-G_INIT_V = _g(3)
-G_INIT_R = _g(9)
-G_INIT_W = _g(3)
-G_INIT_REF = _g(1)  # 1: start at the reference's position at t = 0
-G_WIND = _g(W.WIND_DIM)  # the wind row every episode starts from
-G_R_WIND = _g(1)  # 1: randomize the wind per episode
-G_R_WIND_SPEED = _g(2)  # its mean speed range (m/s); Dryden W20 the same
-G_R_WIND_ALT = _g(1)  # altitude of the randomized Dryden turbulence (m)
-G_WIND_ON = _g(1)  # 1: some vehicle has wind (configured or randomized)
-# randomization
-G_RAND = _g(1)
-G_R_MASS = _g(2)  # scale range
-G_R_J = _g(2)  # scale range (log-uniform common factor)
-G_R_JSPREAD = _g(1)  # per-axis relative jitter
-G_R_KF = _g(2)
-G_R_TAU = _g(2)  # absolute (s)
-G_R_MIN_TW = _g(1)
-G_R_EV_P = _g(1)
-G_R_EV_T = _g(2)  # absolute times (s)
-G_R_EV_JUMP = _g(1)  # probability of a jump (else ramp)
-G_R_EV_RAMP = _g(2)  # ramp duration range (s)
-G_R_INIT = _g(4)  # offsets: position (m), velocity (m/s), attitude (rad), rates (rad/s)
-# random tracks
-G_TRACK = _g(1)
-G_T_VMAX = _g(1)
-G_T_AMAX = _g(1)
-G_T_P0 = _g(3)
-G_T_YAW0 = _g(1)
-G_T_START = _g(1)
-G_T_EXTENT = _g(3)
-G_T_OMIN = _g(1)
-G_T_OMAX = _g(1)
-G_T_YAWMAX = _g(1)
-G_T_YAWRATE = _g(1)
-G_T_IMIN = _g(1)
-# fixed trajectory and scenario events
-G_CODE = _g(1)
-G_COEF = _g(TRAJ_PARAMS)
-G_NEV = _g(1)
-G_EV = _g(MAX_EVENTS * EVD)
-# learning options (core.ObsOptions, action_repeat, the bounded tracking term, track families);
-# the bounds of the optional observation entries follow the packed vector: cfg[GD:GD + E] low,
-# cfg[GD + E:GD + 2 E] high, E = obs width - OBS_DIM
-G_PV_K = _g(1)  # preview points K
-G_PV_DT = _g(1)  # preview spacing (s)
-G_HIST = _g(1)  # action history length H (per-vehicle ring at X[:, XD:XD + 4 H])
-G_PRIV = _g(1)  # 1: privileged block on
-G_REPEAT = _g(1)  # control periods per env step (action hold), >= 1
-G_EXP_SCALE = _g(1)  # s of the bounded tracking term exp(-|e_p| / s) (m)
-G_T_FAM = _g(3)  # track family weights: random smooth, helix, figure-8
-G_T_FSPEED = _g(2)  # family peak-speed range (m/s)
-G_T_FACC = _g(1)  # family peak-acceleration cap (m/s^2)
-G_T_FSTART = _g(2)  # family start-time range (s): the reference's velocity step
-G_T_FSCALE = _g(2)  # family size range (m)
-GD = _g.size
-
-# scratch vector offsets (per thread block, float64 WK)
-W_CMD, W_FE, W_TE, W_SF, W_NCMD, W_REF, W_TMP, W_M3, W_RAW = 0, 4, 7, 10, 13, 17, 51, 80, 96
-W_PV = 96 + OBS_DIM  # a second reference sample (preview)
-W_SUM = W_PV + TRAJ_OUT  # reward-term sums over held control periods
-WK = W_SUM + N_TERMS
+# scratch vector of a thread block (float64, SCRATCH.size per block)
+SCRATCH = Record("env_kernel_scratch", [
+    Field("command", 4), Field("external_force", 3), Field("external_torque", 3),
+    Field("specific_force", 3), Field("rotor_speed_cmd", 4),
+    Field("reference", TRAJ_OUT),
+    Field("tmp", 29, "short-lived values inside one helper"),
+    Field("matrix", 16, "a 3x3 (or 4x4 inverse) work matrix"),
+    Field("raw_obs", OBS_DIM, "the base observation before clipping"),
+    Field("preview_reference", TRAJ_OUT, "a second reference sample (preview)"),
+    Field("term_sums", N_TERMS, "reward-term sums over held control periods"),
+])
+(WK_CMD, WK_FE, WK_TE, WK_SF, WK_NCMD, WK_REF, WK_TMP, WK_M3, WK_RAW, WK_PV,
+ WK_SUM) = SCRATCH.offsets()
+WK = SCRATCH.size
 
 
 # ---------------------------------------------------------------------------------------------
@@ -408,10 +189,10 @@ def _u(key, ep, idx):
 @nb.njit(**_JIT)
 def _draw_inertia(key, ep, base_idx, cfg, x, out_off):
     """A random physically valid diagonal inertia around the t = 0 airframe into x[out_off:+9]."""
-    lo = cfg[G_R_J]
-    hi = cfg[G_R_J + 1]
+    lo = cfg[CFG_R_J]
+    hi = cfg[CFG_R_J + 1]
     c = math.exp(math.log(lo) + _u(key, ep, base_idx) * (math.log(hi) - math.log(lo)))
-    sp = cfg[G_R_JSPREAD]
+    sp = cfg[CFG_R_JSPREAD]
     d0 = 0.0
     d1 = 0.0
     d2 = 0.0
@@ -422,7 +203,7 @@ def _draw_inertia(key, ep, base_idx, cfg, x, out_off):
             s = lo
         elif s > hi:
             s = hi
-        v = cfg[G_PRM + P_J + 4 * k] * s
+        v = cfg[CFG_PRM + P_J + 4 * k] * s
         if k == 0:
             d0 = v
         elif k == 1:
@@ -500,14 +281,14 @@ def _apply_params(x, cfg, t, tmp):
         return
     # the allocation matrix depends on k_tau / k_f only (its yaw row is -s_i k_tau / k_f)
     ratio = kt / kf
-    nominal = cfg[G_PRM + P_KTAU] / cfg[G_PRM + P_KF]
+    nominal = cfg[CFG_PRM + P_KTAU] / cfg[CFG_PRM + P_KF]
     if abs(ratio - nominal) <= 1e-12 * abs(nominal):
-        if x[X_PRM + P_A + 12] != cfg[G_PRM + P_A + 12]:
+        if x[X_PRM + P_A + 12] != cfg[CFG_PRM + P_A + 12]:
             for k in range(32):
-                x[X_PRM + P_A + k] = cfg[G_PRM + P_A + k]
-    elif x[X_PRM + P_A + 12] != -cfg[G_SPIN] * ratio:
+                x[X_PRM + P_A + k] = cfg[CFG_PRM + P_A + k]
+    elif x[X_PRM + P_A + 12] != -cfg[CFG_SPIN] * ratio:
         for k in range(4):
-            x[X_PRM + P_A + 12 + k] = -cfg[G_SPIN + k] * ratio
+            x[X_PRM + P_A + 12 + k] = -cfg[CFG_SPIN + k] * ratio
         _inv4_into(x, X_PRM + P_A, X_PRM + P_AINV, tmp)
 
 
@@ -533,9 +314,9 @@ F_STREAM = STREAM_TRACK + 4096  # family draws (RandomSmooth uses STREAM_TRACK +
 @nb.njit(**_JIT)
 def _track_family(key, ep, cfg):
     """0 (random smooth), 1 (helix) or 2 (figure-8), drawn with the family weights."""
-    w0 = cfg[G_T_FAM]
-    w1 = cfg[G_T_FAM + 1]
-    w2 = cfg[G_T_FAM + 2]
+    w0 = cfg[CFG_T_FAM]
+    w1 = cfg[CFG_T_FAM + 1]
+    w2 = cfg[CFG_T_FAM + 2]
     if w1 == 0.0 and w2 == 0.0:
         return 0
     u = _u(key, ep, F_STREAM) * (w0 + w1 + w2)
@@ -558,13 +339,13 @@ def _family_track(key, ep, cfg, family, x):
     u = np.empty(10)
     for k in range(10):
         u[k] = _u(key, ep, F_STREAM + 1 + k)
-    v = cfg[G_T_FSPEED] + u[0] * (cfg[G_T_FSPEED + 1] - cfg[G_T_FSPEED])
-    size = cfg[G_T_FSCALE] + u[1] * (cfg[G_T_FSCALE + 1] - cfg[G_T_FSCALE])
-    t0 = cfg[G_T_FSTART] + u[2] * (cfg[G_T_FSTART + 1] - cfg[G_T_FSTART])
-    amax = cfg[G_T_FACC]
+    v = cfg[CFG_T_FSPEED] + u[0] * (cfg[CFG_T_FSPEED + 1] - cfg[CFG_T_FSPEED])
+    size = cfg[CFG_T_FSCALE] + u[1] * (cfg[CFG_T_FSCALE + 1] - cfg[CFG_T_FSCALE])
+    t0 = cfg[CFG_T_FSTART] + u[2] * (cfg[CFG_T_FSTART + 1] - cfg[CFG_T_FSTART])
+    amax = cfg[CFG_T_FACC]
     s1 = 1.0 if u[3] < 0.5 else -1.0
     s2 = 1.0 if u[4] < 0.5 else -1.0
-    p0 = G_T_P0
+    p0 = CFG_T_P0
     if family == 1:
         # p = (x0 + fwd s, y0 + ay sin(w s), z0 - az cos(w s)): peak speed sqrt(fwd^2 + (A w)^2)
         ay = size * (0.25 + 0.75 * u[5])
@@ -573,10 +354,10 @@ def _family_track(key, ep, cfg, family, x):
         fwd = u[7] * v
         w = math.sqrt(max(v * v - fwd * fwd, 0.0)) / big
         w = min(w, math.sqrt(amax / big))  # |p''| <= big w^2
-        yaw_amp = cfg[G_T_YAWMAX] * u[8]
+        yaw_amp = cfg[CFG_T_YAWMAX] * u[8]
         yaw_w = 0.0
         if yaw_amp > 1e-6:
-            yaw_w = (0.2 + 0.8 * u[9]) * cfg[G_T_YAWRATE] / yaw_amp
+            yaw_w = (0.2 + 0.8 * u[9]) * cfg[CFG_T_YAWRATE] / yaw_amp
         x[X_CODE] = CODE_HELIX
         x[c] = cfg[p0]
         x[c + 1] = cfg[p0 + 1]
@@ -604,7 +385,7 @@ def _family_track(key, ep, cfg, family, x):
         x[c + 5] = ay
         x[c + 6] = wx
         x[c + 7] = 2.0 * wx
-        x[c + 8] = cfg[G_T_YAWMAX] * (2.0 * u[7] - 1.0)
+        x[c + 8] = cfg[CFG_T_YAWMAX] * (2.0 * u[7] - 1.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -620,48 +401,48 @@ def _reset_vehicle(i, X, C, cfg, wk):
     C[i, C_STEP] = 0
     C[i, C_DONE] = 0
     for k in range(PARAM_DIM):
-        x[X_PRM + k] = cfg[G_PRM + k]
+        x[X_PRM + k] = cfg[CFG_PRM + k]
     for k in range(IMU_NPARAM):
-        x[X_IMU + k] = cfg[G_IMU + k]
+        x[X_IMU + k] = cfg[CFG_IMU + k]
     b = X_BASE
-    x[b + B_MASS] = cfg[G_PRM + P_MASS]
+    x[b + B_MASS] = cfg[CFG_PRM + P_MASS]
     for k in range(9):
-        x[b + B_J + k] = cfg[G_PRM + P_J + k]
-    x[b + B_KF] = cfg[G_PRM + P_KF]
-    x[b + B_KTAU] = cfg[G_PRM + P_KTAU]
-    x[b + B_TAU] = cfg[G_PRM + P_TAU]
+        x[b + B_J + k] = cfg[CFG_PRM + P_J + k]
+    x[b + B_KF] = cfg[CFG_PRM + P_KF]
+    x[b + B_KTAU] = cfg[CFG_PRM + P_KTAU]
+    x[b + B_TAU] = cfg[CFG_PRM + P_TAU]
     # scenario events
-    nev = int(cfg[G_NEV])
+    nev = int(cfg[CFG_NEV])
     for k in range(nev * EVD):
-        x[X_EV + k] = cfg[G_EV + k]
-    randomize = cfg[G_RAND] > 0.0
-    g = cfg[G_PRM + P_G]
-    nmax = cfg[G_PRM + P_NMAX]
+        x[X_EV + k] = cfg[CFG_EV + k]
+    randomize = cfg[CFG_RAND] > 0.0
+    g = cfg[CFG_PRM + P_G]
+    nmax = cfg[CFG_PRM + P_NMAX]
     if randomize:
         R0 = STREAM_RANDOMIZE
-        lo = cfg[G_R_MASS]
-        hi = cfg[G_R_MASS + 1]
-        kfs = cfg[G_R_KF] + _u(key, ep, R0 + 5) * (cfg[G_R_KF + 1] - cfg[G_R_KF])
-        kf = cfg[G_PRM + P_KF] * kfs
+        lo = cfg[CFG_R_MASS]
+        hi = cfg[CFG_R_MASS + 1]
+        kfs = cfg[CFG_R_KF] + _u(key, ep, R0 + 5) * (cfg[CFG_R_KF + 1] - cfg[CFG_R_KF])
+        kf = cfg[CFG_PRM + P_KF] * kfs
         x[b + B_KF] = kf
-        x[b + B_KTAU] = cfg[G_PRM + P_KTAU] * kfs
-        m_cap = 4.0 * kf * nmax * nmax / (cfg[G_R_MIN_TW] * g)
-        m = cfg[G_PRM + P_MASS] * (lo + _u(key, ep, R0) * (hi - lo))
+        x[b + B_KTAU] = cfg[CFG_PRM + P_KTAU] * kfs
+        m_cap = 4.0 * kf * nmax * nmax / (cfg[CFG_R_MIN_TW] * g)
+        m = cfg[CFG_PRM + P_MASS] * (lo + _u(key, ep, R0) * (hi - lo))
         x[b + B_MASS] = min(m, m_cap)
         _draw_inertia(key, ep, R0 + 1, cfg, x, b + B_J)
-        x[b + B_TAU] = cfg[G_R_TAU] + _u(key, ep, R0 + 6) * (cfg[G_R_TAU + 1] - cfg[G_R_TAU])
+        x[b + B_TAU] = cfg[CFG_R_TAU] + _u(key, ep, R0 + 6) * (cfg[CFG_R_TAU + 1] - cfg[CFG_R_TAU])
         # a mid-flight jump or ramp in a share of episodes
         E0 = STREAM_EVENTS
-        if nev < MAX_EVENTS and _u(key, ep, E0) <= cfg[G_R_EV_P]:
+        if nev < MAX_EVENTS and _u(key, ep, E0) <= cfg[CFG_R_EV_P]:
             r = X_EV + nev * EVD
-            te = cfg[G_R_EV_T] + _u(key, ep, E0 + 1) * (cfg[G_R_EV_T + 1] - cfg[G_R_EV_T])
+            te = cfg[CFG_R_EV_T] + _u(key, ep, E0 + 1) * (cfg[CFG_R_EV_T + 1] - cfg[CFG_R_EV_T])
             x[r + EV_TIME] = te
-            if _u(key, ep, E0 + 2) <= cfg[G_R_EV_JUMP]:
+            if _u(key, ep, E0 + 2) <= cfg[CFG_R_EV_JUMP]:
                 x[r + EV_RAMP] = 0.0
             else:
-                x[r + EV_RAMP] = cfg[G_R_EV_RAMP] + _u(key, ep, E0 + 3) * (
-                    cfg[G_R_EV_RAMP + 1] - cfg[G_R_EV_RAMP])
-            m2 = cfg[G_PRM + P_MASS] * (lo + _u(key, ep, E0 + 4) * (hi - lo))
+                x[r + EV_RAMP] = cfg[CFG_R_EV_RAMP] + _u(key, ep, E0 + 3) * (
+                    cfg[CFG_R_EV_RAMP + 1] - cfg[CFG_R_EV_RAMP])
+            m2 = cfg[CFG_PRM + P_MASS] * (lo + _u(key, ep, E0 + 4) * (hi - lo))
             x[r + EV_MASS] = min(m2, m_cap)
             _draw_inertia(key, ep, E0 + 5, cfg, x, r + EV_J)
             x[r + EV_KF] = np.nan
@@ -679,68 +460,67 @@ def _reset_vehicle(i, X, C, cfg, wk):
     x[X_NEV] = nev
     # X_PRM holds the nominal airframe (its allocation matrix) here; _apply_params updates
     # the allocation rows if k_tau / k_f differs at t = 0
-    _apply_params(x, cfg, 0.0, wk[W_TMP:W_TMP + 32])
+    _apply_params(x, cfg, 0.0, wk[WK_TMP:WK_TMP + 32])
     # trajectory
-    family = _track_family(key, ep, cfg) if cfg[G_TRACK] > 0.0 else 0
+    family = _track_family(key, ep, cfg) if cfg[CFG_TRACK] > 0.0 else 0
     if family > 0:
         _family_track(key, ep, cfg, family, x)
-    elif cfg[G_TRACK] > 0.0:
+    elif cfg[CFG_TRACK] > 0.0:
         x[X_CODE] = CODE_RANDOM_SMOOTH
         _random_smooth_row(
-            key, ep, cfg[G_T_VMAX], cfg[G_T_AMAX], cfg[G_T_P0:G_T_P0 + 3], cfg[G_T_YAW0],
-            cfg[G_T_START], cfg[G_T_EXTENT:G_T_EXTENT + 3], cfg[G_T_OMIN], cfg[G_T_OMAX],
-            cfg[G_T_YAWMAX], cfg[G_T_YAWRATE], cfg[G_T_IMIN], x[X_COEF:X_COEF + TRAJ_PARAMS],
+            key, ep, cfg[CFG_T_VMAX], cfg[CFG_T_AMAX], cfg[CFG_T_P0:CFG_T_P0 + 3], cfg[CFG_T_YAW0],
+            cfg[CFG_T_START], cfg[CFG_T_EXTENT:CFG_T_EXTENT + 3], cfg[CFG_T_OMIN], cfg[CFG_T_OMAX],
+            cfg[CFG_T_YAWMAX], cfg[CFG_T_YAWRATE], cfg[CFG_T_IMIN], x[X_COEF:X_COEF + TRAJ_PARAMS],
         )
     else:
-        x[X_CODE] = cfg[G_CODE]
+        x[X_CODE] = cfg[CFG_CODE]
         for k in range(TRAJ_PARAMS):
-            x[X_COEF + k] = cfg[G_COEF + k]
+            x[X_COEF + k] = cfg[CFG_COEF + k]
     # initial state
-    s = X_STATE
-    if cfg[G_INIT_REF] > 0.0:
-        ref = wk[W_REF:W_REF + TRAJ_OUT]
+    if cfg[CFG_INIT_REF] > 0.0:
+        ref = wk[WK_REF:WK_REF + TRAJ_OUT]
         eval_traj_into(int(x[X_CODE]), x[X_COEF:X_COEF + TRAJ_PARAMS], 0.0, ref)
         for k in range(3):
-            x[s + k] = ref[k]
+            x[X_POS + k] = ref[REF_O_POS + k]
     else:
         for k in range(3):
-            x[s + k] = cfg[G_INIT_P + k]
+            x[X_POS + k] = cfg[CFG_INIT_P + k]
     for k in range(3):
-        x[s + 3 + k] = cfg[G_INIT_V + k]
-        x[s + 15 + k] = cfg[G_INIT_W + k]
+        x[X_VEL + k] = cfg[CFG_INIT_V + k]
+        x[X_RATE + k] = cfg[CFG_INIT_W + k]
     for k in range(9):
-        x[s + 6 + k] = cfg[G_INIT_R + k]
+        x[X_ROT + k] = cfg[CFG_INIT_R + k]
     if randomize:
         I0 = STREAM_INITIAL
         for k in range(3):
-            x[s + k] += cfg[G_R_INIT] * (2.0 * _u(key, ep, I0 + k) - 1.0)
-            x[s + 3 + k] += cfg[G_R_INIT + 1] * (2.0 * _u(key, ep, I0 + 3 + k) - 1.0)
-            x[s + 15 + k] += cfg[G_R_INIT + 3] * (2.0 * _u(key, ep, I0 + 9 + k) - 1.0)
-        a = cfg[G_R_INIT + 2]
+            x[X_POS + k] += cfg[CFG_R_INIT] * (2.0 * _u(key, ep, I0 + k) - 1.0)
+            x[X_VEL + k] += cfg[CFG_R_INIT + 1] * (2.0 * _u(key, ep, I0 + 3 + k) - 1.0)
+            x[X_RATE + k] += cfg[CFG_R_INIT + 3] * (2.0 * _u(key, ep, I0 + 9 + k) - 1.0)
+        a = cfg[CFG_R_INIT + 2]
         if a > 0.0:
-            m3 = wk[W_M3:W_M3 + 9].reshape((3, 3))
+            m3 = wk[WK_M3:WK_M3 + 9].reshape((3, 3))
             exp_into(a * (2.0 * _u(key, ep, I0 + 6) - 1.0),
                      a * (2.0 * _u(key, ep, I0 + 7) - 1.0),
                      a * (2.0 * _u(key, ep, I0 + 8) - 1.0), m3)
             # R <- exp(phi) R, row by row of the product via a copy of R in tmp
-            tmp = wk[W_TMP:W_TMP + 9]
+            tmp = wk[WK_TMP:WK_TMP + 9]
             for k in range(9):
-                tmp[k] = x[s + 6 + k]
+                tmp[k] = x[X_ROT + k]
             for r in range(3):
                 for c in range(3):
-                    x[s + 6 + 3 * r + c] = (m3[r, 0] * tmp[c] + m3[r, 1] * tmp[3 + c]
+                    x[X_ROT + 3 * r + c] = (m3[r, 0] * tmp[c] + m3[r, 1] * tmp[3 + c]
                                             + m3[r, 2] * tmp[6 + c])
     # wind: the configured row, optionally a random mean wind and turbulence, stationary start
-    if cfg[G_WIND_ON] > 0.0:  # (else the row stays zero: no wind)
+    if cfg[CFG_WIND_ON] > 0.0:  # (else the row stays zero: no wind)
         for k in range(W.WIND_DIM):
-            x[X_WIND + k] = cfg[G_WIND + k]
-        if cfg[G_R_WIND] > 0.0:
-            wlo = cfg[G_R_WIND_SPEED]
-            whi = cfg[G_R_WIND_SPEED + 1]
+            x[X_WIND + k] = cfg[CFG_WIND + k]
+        if cfg[CFG_R_WIND] > 0.0:
+            wlo = cfg[CFG_R_WIND_SPEED]
+            whi = cfg[CFG_R_WIND_SPEED + 1]
             speed = wlo + _u(key, ep, rng.STREAM_WIND + 32) * (whi - wlo)
             heading = 2.0 * math.pi * _u(key, ep, rng.STREAM_WIND + 33)
             W.set_random_dryden(x[X_WIND:X_WIND + W.WIND_DIM], speed, heading,
-                                cfg[G_R_WIND_ALT])
+                                cfg[CFG_R_WIND_ALT])
         W.wind_reset(x[X_WIND:X_WIND + W.WIND_DIM], key, ep)
     _rest_of_reset(x, cfg)
 
@@ -749,16 +529,15 @@ def _reset_vehicle(i, X, C, cfg, wk):
 def _rest_of_reset(x, cfg):
     """Rotors at the hover speed of the true airframe, sensor and filter state, previous
     action; the true specific force of that state (for the first IMU sample)."""
-    s = X_STATE
     m = x[X_PRM + P_MASS]
     kf = x[X_PRM + P_KF]
     nh = math.sqrt(m * x[X_PRM + P_G] / (4.0 * kf))
     for k in range(4):
-        x[s + 18 + k] = nh
+        x[X_ROTOR + k] = nh
     for k in range(IMU_NSTATE):
         x[X_WALK + k] = 0.0
     for k in range(9):
-        x[X_RHAT + k] = x[s + 6 + k]
+        x[X_RHAT + k] = x[X_ROT + k]
     for k in range(3):
         x[X_BHAT + k] = 0.0
     for k in range(4):
@@ -766,20 +545,20 @@ def _rest_of_reset(x, cfg):
         x[X_WRENCH + k] = 0.0
     for k in range(6):
         x[X_AERO + k] = 0.0
-    for k in range(4 * int(cfg[G_HIST])):
+    for k in range(4 * int(cfg[CFG_HIST])):
         x[XD + k] = 0.0
     x[X_SAT] = 0.0
     # applied wrench of the rotor speeds, specific force -(f/m) e3 - diag(c) R^T v / m
     f = 0.0
     for j in range(4):
-        n = x[s + 18 + j]
+        n = x[X_ROTOR + j]
         fj = kf * n * n
         for k in range(4):
             x[X_WRENCH + k] += x[X_PRM + P_A + 4 * k + j] * fj
     f = x[X_WRENCH]
     for k in range(3):
-        bv = (x[s + 6 + k] * x[s + 3] + x[s + 6 + 3 + k] * x[s + 4]
-              + x[s + 6 + 6 + k] * x[s + 5])
+        bv = (x[X_ROT + k] * x[X_VEL] + x[X_ROT + 3 + k] * x[X_VEL + 1]
+              + x[X_ROT + 6 + k] * x[X_VEL + 2])
         x[X_SF + k] = -x[X_PRM + P_DRAG + k] * bv / m
     x[X_SF + 2] -= f / m
 
@@ -790,28 +569,27 @@ def _rest_of_reset(x, cfg):
 @nb.njit(**_JIT)
 def _measure(x, C, i, cfg, wk):
     """IMU sample (at the current step counter) and filter update."""
-    s = X_STATE
-    if cfg[G_IMU_ON] > 0.0:
+    if cfg[CFG_IMU_ON] > 0.0:
         imu_measure_into(
-            x[X_SF:X_SF + 3], x[s + 15:s + 18], x[X_IMU:X_IMU + IMU_NPARAM],
+            x[X_SF:X_SF + 3], x[X_RATE:X_RATE + 3], x[X_IMU:X_IMU + IMU_NPARAM],
             x[X_WALK:X_WALK + IMU_NSTATE], C[i, C_KEY], C[i, C_EPISODE], C[i, C_STEP],
             x[X_ACC:X_ACC + 3], x[X_GYRO:X_GYRO + 3],
         )
     else:
         for k in range(3):
             x[X_ACC + k] = x[X_SF + k]
-            x[X_GYRO + k] = x[s + 15 + k]
-    if cfg[G_EST] > 0.0:
+            x[X_GYRO + k] = x[X_RATE + k]
+    if cfg[CFG_EST] > 0.0:
         if C[i, C_STEP] > 0:
             Rh = x[X_RHAT:X_RHAT + 9].reshape((3, 3))
-            H = x[s + 6:s + 15].reshape((3, 3))
-            work = wk[W_M3:W_M3 + 9].reshape((3, 3))
-            if cfg[G_EST] > 1.5:  # "pose": full attitude from the pose sensor (exact here)
+            H = x[X_ROT:X_ROT + 9].reshape((3, 3))
+            work = wk[WK_M3:WK_M3 + 9].reshape((3, 3))
+            if cfg[CFG_EST] > 1.5:  # "pose": full attitude from the pose sensor (exact here)
                 pose_cf_update_into(Rh, x[X_BHAT:X_BHAT + 3], x[X_GYRO:X_GYRO + 3], H, True,
-                                    cfg[G_CF:G_CF + CF_NPARAM], work)
+                                    cfg[CFG_CF:CFG_CF + CF_NPARAM], work)
             else:
                 cf_update_into(Rh, x[X_BHAT:X_BHAT + 3], x[X_GYRO:X_GYRO + 3],
-                               x[X_ACC:X_ACC + 3], H, True, True, cfg[G_CF:G_CF + CF_NPARAM],
+                               x[X_ACC:X_ACC + 3], H, True, True, cfg[CFG_CF:CFG_CF + CF_NPARAM],
                                work)
         for k in range(3):
             x[X_GYRO + k] -= x[X_BHAT + k]
@@ -825,48 +603,47 @@ def _observe(i, X, C, cfg, obs, Y, rew, term, trunc, kind, da2, wk):
     observation blocks are left for ``_observe_extras``)."""
     x = X[i]
     y = Y[i]
-    s = X_STATE
     step = C[i, C_STEP]
-    t = float(step) * cfg[G_DT]
-    ref = wk[W_REF:W_REF + TRAJ_OUT]
+    t = float(step) * cfg[CFG_DT]
+    ref = wk[WK_REF:WK_REF + TRAJ_OUT]
     eval_traj_into(int(x[X_CODE]), x[X_COEF:X_COEF + TRAJ_PARAMS], t, ref)
     finite = True
     for k in range(STATE_DIM):
-        if not math.isfinite(x[s + k]):
+        if not math.isfinite(x[X_STATE + k]):
             finite = False
             break
-    ep0 = x[s] - ref[0]
-    ep1 = x[s + 1] - ref[1]
-    ep2 = x[s + 2] - ref[2]
-    ev0 = x[s + 3] - ref[3]
-    ev1 = x[s + 4] - ref[4]
-    ev2 = x[s + 5] - ref[5]
+    ep0 = x[X_POS] - ref[REF_O_POS]
+    ep1 = x[X_POS + 1] - ref[REF_O_POS + 1]
+    ep2 = x[X_POS + 2] - ref[REF_O_POS + 2]
+    ev0 = x[X_VEL] - ref[REF_O_VEL]
+    ev1 = x[X_VEL + 1] - ref[REF_O_VEL + 1]
+    ev2 = x[X_VEL + 2] - ref[REF_O_VEL + 2]
     # observation: raw values, then one pass clipping into the box (non-finite -> 0)
-    raw = wk[W_RAW:W_RAW + OBS_DIM]
+    raw = wk[WK_RAW:WK_RAW + OBS_DIM]
     raw[O_PERR] = ep0
     raw[O_PERR + 1] = ep1
     raw[O_PERR + 2] = ep2
     raw[O_VERR] = ev0
     raw[O_VERR + 1] = ev1
     raw[O_VERR + 2] = ev2
-    rsrc = X_RHAT if cfg[G_EST] > 0.0 else s + 6
+    rsrc = X_RHAT if cfg[CFG_EST] > 0.0 else X_ROT
     for k in range(9):
         raw[O_ROT + k] = x[rsrc + k]
     for k in range(3):
         raw[O_RATES + k] = x[X_GYRO + k]
     for k in range(12):  # acc, jerk, snap, yaw and its two derivatives: ref[6:18] in order
-        raw[O_ACC + k] = ref[6 + k]
+        raw[O_ACC + k] = ref[REF_O_ACC + k]
     for k in range(15):  # R_d, w_d, w_d_dot: ref[19:34] in order
-        raw[O_RD + k] = ref[19 + k]
-    raw[O_MODE] = ref[18]
+        raw[O_RD + k] = ref[REF_O_RD + k]
+    raw[O_MODE] = ref[REF_O_MODE]
     for k in range(4):
         raw[O_PREV + k] = x[X_PREV + k]
     for k in range(OBS_DIM):
         v = raw[k]
         if not math.isfinite(v):
             v = 0.0
-        lo = cfg[G_LOW + k]
-        hi = cfg[G_HIGH + k]
+        lo = cfg[CFG_LOW + k]
+        hi = cfg[CFG_HIGH + k]
         if v < lo:
             v = lo
         elif v > hi:
@@ -881,23 +658,22 @@ def _observe(i, X, C, cfg, obs, Y, rew, term, trunc, kind, da2, wk):
     elif kind == 1 or kind == 3:
         if not finite:
             code = TERM_NON_FINITE
-        elif cfg[G_GROUND_ON] > 0.0 and x[s + 2] > cfg[G_GROUND_Z]:
+        elif cfg[CFG_GROUND_ON] > 0.0 and x[X_POS + 2] > cfg[CFG_GROUND_Z]:
             code = TERM_CRASH
-        elif (abs(x[s + 15]) > cfg[G_MAX_RATE] or abs(x[s + 16]) > cfg[G_MAX_RATE]
-              or abs(x[s + 17]) > cfg[G_MAX_RATE]):
+        elif (abs(x[X_RATE]) > cfg[CFG_MAX_RATE] or abs(x[X_RATE + 1]) > cfg[CFG_MAX_RATE]
+              or abs(x[X_RATE + 2]) > cfg[CFG_MAX_RATE]):
             code = TERM_BODY_RATE
-        elif (math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2) > cfg[G_MAX_PERR]
-              or math.sqrt(ev0 * ev0 + ev1 * ev1 + ev2 * ev2) > cfg[G_MAX_VERR]):
+        elif (math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2) > cfg[CFG_MAX_PERR]
+              or math.sqrt(ev0 * ev0 + ev1 * ev1 + ev2 * ev2) > cfg[CFG_MAX_VERR]):
             code = TERM_OUT_OF_BOUNDS
     # reward terms
     for k in range(N_TERMS):
         y[Y_TERMS + k] = 0.0
     if (kind == 1 or kind == 3) and finite:
-        w = G_W
-        y[Y_TERMS + 0] = cfg[w]
-        y[Y_TERMS + 1] = -cfg[w + 1] * math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2)
-        y[Y_TERMS + 2] = -cfg[w + 2] * math.sqrt(ev0 * ev0 + ev1 * ev1 + ev2 * ev2)
-        if ref[18] > 0.5 and cfg[w + 3] != 0.0:
+        y[Y_TERMS + T_ALIVE] = cfg[CFG_W + T_ALIVE]
+        y[Y_TERMS + T_POSITION] = -cfg[CFG_W + T_POSITION] * math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2)
+        y[Y_TERMS + T_VELOCITY] = -cfg[CFG_W + T_VELOCITY] * math.sqrt(ev0 * ev0 + ev1 * ev1 + ev2 * ev2)
+        if ref[REF_O_MODE] > 0.5 and cfg[CFG_W + T_ATTITUDE] != 0.0:
             # angle of R_d^T R (true attitude): M = R_d^T R
             tr = 0.0
             m0 = 0.0
@@ -906,8 +682,8 @@ def _observe(i, X, C, cfg, obs, Y, rew, term, trunc, kind, da2, wk):
             for a in range(3):
                 for c in range(3):
                     # M[a, c] = sum_r R_d[r, a] R[r, c]
-                    v = (ref[19 + a] * x[s + 6 + c] + ref[22 + a] * x[s + 9 + c]
-                         + ref[25 + a] * x[s + 12 + c])
+                    v = (ref[REF_O_RD + a] * x[X_ROT + c] + ref[REF_O_RD + 3 + a] * x[X_ROT + 3 + c]
+                         + ref[REF_O_RD + 6 + a] * x[X_ROT + 6 + c])
                     if a == c:
                         tr += v
                     elif a == 2 and c == 1:
@@ -923,23 +699,23 @@ def _observe(i, X, C, cfg, obs, Y, rew, term, trunc, kind, da2, wk):
                     else:
                         m2 -= v
             ang = math.atan2(0.5 * math.sqrt(m0 * m0 + m1 * m1 + m2 * m2), 0.5 * (tr - 1.0))
-            y[Y_TERMS + 3] = -cfg[w + 3] * ang
-        y[Y_TERMS + 4] = -cfg[w + 4] * da2
+            y[Y_TERMS + T_ATTITUDE] = -cfg[CFG_W + T_ATTITUDE] * ang
+        y[Y_TERMS + T_SMOOTHNESS] = -cfg[CFG_W + T_SMOOTHNESS] * da2
         # the squared error: the per-step summand of the tracking MSE
-        y[Y_TERMS + 6] = -cfg[w + 6] * (ep0 * ep0 + ep1 * ep1 + ep2 * ep2)
+        y[Y_TERMS + T_POSITION_SQUARED] = -cfg[CFG_W + T_POSITION_SQUARED] * (ep0 * ep0 + ep1 * ep1 + ep2 * ep2)
         # bounded tracking term in (0, w]: exp(-|e_p| / s)
-        if cfg[w + 7] != 0.0:
-            y[Y_TERMS + 7] = cfg[w + 7] * math.exp(
-                -math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2) / cfg[G_EXP_SCALE])
+        if cfg[CFG_W + T_POSITION_EXP] != 0.0:
+            y[Y_TERMS + T_POSITION_EXP] = cfg[CFG_W + T_POSITION_EXP] * math.exp(
+                -math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2) / cfg[CFG_EXP_SCALE])
     if code != TERM_NONE:
-        y[Y_TERMS + 5] = -cfg[G_W + 5]
+        y[Y_TERMS + T_TERMINATION] = -cfg[CFG_W + 5]
     r = 0.0
     for k in range(N_TERMS):
         r += y[Y_TERMS + k]
     y[Y_REWARD] = r
     rew[i] = r
     term[i] = code != TERM_NONE
-    ms = cfg[G_MAXSTEPS]
+    ms = cfg[CFG_MAXSTEPS]
     trunc[i] = kind != 0 and ms > 0.0 and float(step) >= ms
     # info outputs
     y[Y_CODE] = code
@@ -954,10 +730,10 @@ def _observe(i, X, C, cfg, obs, Y, rew, term, trunc, kind, da2, wk):
     y[Y_PERR + 1] = ep1
     y[Y_PERR + 2] = ep2
     for k in range(STATE_DIM):
-        y[Y_STATE + k] = x[s + k]
+        y[Y_STATE + k] = x[X_POS + k]
     for k in range(TRAJ_OUT):
         y[Y_REF + k] = ref[k]
-    if cfg[G_WIND_ON] > 0.0:
+    if cfg[CFG_WIND_ON] > 0.0:
         for k in range(3):
             y[Y_WIND + k] = x[X_WIND + W.W_OUT + k]
     else:
@@ -992,23 +768,22 @@ def _observe_extras(i, X, C, cfg, obs, wk):
     j = 1..K (``R`` the observed attitude, the estimate when an estimator is on), the action
     history, the privileged block (true parameters in force)."""
     x = X[i]
-    s = X_STATE
     e = obs.shape[1] - OBS_DIM
-    t = float(C[i, C_STEP]) * cfg[G_DT]
-    r = X_RHAT if cfg[G_EST] > 0.0 else s + 6
+    t = float(C[i, C_STEP]) * cfg[CFG_DT]
+    r = X_RHAT if cfg[CFG_EST] > 0.0 else X_ROT
     o = 0
-    K = int(cfg[G_PV_K])
+    K = int(cfg[CFG_PV_K])
     if K > 0:
-        ref = wk[W_PV:W_PV + TRAJ_OUT]
+        ref = wk[WK_PV:WK_PV + TRAJ_OUT]
         code = int(x[X_CODE])
         for j in range(K):
-            eval_traj_into(code, x[X_COEF:X_COEF + TRAJ_PARAMS], t + (j + 1) * cfg[G_PV_DT], ref)
-            dp0 = ref[0] - x[s]
-            dp1 = ref[1] - x[s + 1]
-            dp2 = ref[2] - x[s + 2]
-            dv0 = ref[3] - x[s + 3]
-            dv1 = ref[4] - x[s + 4]
-            dv2 = ref[5] - x[s + 5]
+            eval_traj_into(code, x[X_COEF:X_COEF + TRAJ_PARAMS], t + (j + 1) * cfg[CFG_PV_DT], ref)
+            dp0 = ref[REF_O_POS] - x[X_POS]
+            dp1 = ref[REF_O_POS + 1] - x[X_POS + 1]
+            dp2 = ref[REF_O_POS + 2] - x[X_POS + 2]
+            dv0 = ref[REF_O_VEL] - x[X_VEL]
+            dv1 = ref[REF_O_VEL + 1] - x[X_VEL + 1]
+            dv2 = ref[REF_O_VEL + 2] - x[X_VEL + 2]
             for c in range(3):
                 # (R^T d)_c = sum_r R[r, c] d_r, R row-major
                 _put(obs, i, o + 3 * j + c,
@@ -1016,24 +791,24 @@ def _observe_extras(i, X, C, cfg, obs, wk):
                 _put(obs, i, o + 3 * K + 3 * j + c,
                      x[r + c] * dv0 + x[r + 3 + c] * dv1 + x[r + 6 + c] * dv2, cfg, e)
         o += 6 * K
-    H = int(cfg[G_HIST])
+    H = int(cfg[CFG_HIST])
     for k in range(4 * H):
         _put(obs, i, o + k, x[XD + k], cfg, e)
     o += 4 * H
-    if cfg[G_PRIV] > 0.0:
-        _put(obs, i, o, math.log(x[X_PRM + P_MASS] / cfg[G_PRM + P_MASS]), cfg, e)
+    if cfg[CFG_PRIV] > 0.0:
+        _put(obs, i, o + PRV_MASS, math.log(x[X_PRM + P_MASS] / cfg[CFG_PRM + P_MASS]), cfg, e)
         for k in range(3):
-            _put(obs, i, o + 1 + k,
-                 math.log(x[X_PRM + P_J + 4 * k] / cfg[G_PRM + P_J + 4 * k]), cfg, e)
-        _put(obs, i, o + 4, x[X_PRM + P_TAU], cfg, e)
+            _put(obs, i, o + PRV_INERTIA + k,
+                 math.log(x[X_PRM + P_J + 4 * k] / cfg[CFG_PRM + P_J + 4 * k]), cfg, e)
+        _put(obs, i, o + PRV_MOTOR_LAG, x[X_PRM + P_TAU], cfg, e)
         dt_next = PRIVILEGED_TIME_CAP
         for ev in range(int(x[X_NEV])):
             te = x[X_EV + ev * EVD + EV_TIME]
             if te > t and te - t < dt_next:
                 dt_next = te - t
-        _put(obs, i, o + 5, dt_next, cfg, e)
+        _put(obs, i, o + PRV_TIME_TO_EVENT, dt_next, cfg, e)
         for k in range(3):  # the wind in force over the last control period (NED, m/s)
-            _put(obs, i, o + 6 + k, x[X_WIND + W.W_OUT + k], cfg, e)
+            _put(obs, i, o + PRV_WIND + k, x[X_WIND + W.W_OUT + k], cfg, e)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1042,26 +817,26 @@ def _observe_extras(i, X, C, cfg, obs, wk):
 @nb.njit(**_JIT)
 def _command(x, a, cfg, cmd):
     """Physical command for the clipped action ``a`` (4,) into ``cmd``; returns the plant mode."""
-    at = int(cfg[G_ACTION])
+    at = int(cfg[CFG_ACTION])
     if at == ACT_MOTOR_SPEEDS:
-        lo = cfg[G_NMIN]
-        span = cfg[G_NMAX] - lo
+        lo = cfg[CFG_NMIN]
+        span = cfg[CFG_NMAX] - lo
         for k in range(4):
             cmd[k] = lo + 0.5 * (a[k] + 1.0) * span
         return MODE_ROTOR_SPEEDS
-    cmd[0] = 0.5 * (a[0] + 1.0) * cfg[G_MAX_THRUST]
+    cmd[0] = 0.5 * (a[0] + 1.0) * cfg[CFG_MAX_THRUST]
     if at == ACT_THRUST_TORQUE:
         for k in range(3):
-            cmd[1 + k] = a[1 + k] * cfg[G_MAX_TORQUE + k]
+            cmd[1 + k] = a[1 + k] * cfg[CFG_MAX_TORQUE + k]
         return MODE_WRENCH
     # ctbr: tau = J_nom K (w_c - w_m) + w_m x J_nom w_m
     w0 = x[X_GYRO]
     w1 = x[X_GYRO + 1]
     w2 = x[X_GYRO + 2]
-    J = G_JNOM
-    e0 = cfg[G_CTBR_GAIN] * (a[1] * cfg[G_CTBR_RATE] - w0)
-    e1 = cfg[G_CTBR_GAIN + 1] * (a[2] * cfg[G_CTBR_RATE + 1] - w1)
-    e2 = cfg[G_CTBR_GAIN + 2] * (a[3] * cfg[G_CTBR_RATE + 2] - w2)
+    J = CFG_JNOM
+    e0 = cfg[CFG_CTBR_GAIN] * (a[1] * cfg[CFG_CTBR_RATE] - w0)
+    e1 = cfg[CFG_CTBR_GAIN + 1] * (a[2] * cfg[CFG_CTBR_RATE + 1] - w1)
+    e2 = cfg[CFG_CTBR_GAIN + 2] * (a[3] * cfg[CFG_CTBR_RATE + 2] - w2)
     h0 = cfg[J] * w0 + cfg[J + 1] * w1 + cfg[J + 2] * w2
     h1 = cfg[J + 3] * w0 + cfg[J + 4] * w1 + cfg[J + 5] * w2
     h2 = cfg[J + 6] * w0 + cfg[J + 7] * w1 + cfg[J + 8] * w2
@@ -1082,7 +857,7 @@ def _copy_final(i, obs, Y, fobs, fY):
 @nb.njit(inline="always", **_JIT)
 def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, wk):
     x = X[i]
-    ar = int(cfg[G_AUTORESET])
+    ar = int(cfg[CFG_AUTORESET])
     if op == OP_OBSERVE:
         # re-emit the current observation (no draw, no time advance); info row zero
         _observe(i, X, C, cfg, obs, Y, rew, term, trunc, 0, 0.0, wk)
@@ -1103,7 +878,7 @@ def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, w
         C[i, C_DONE] = 0
         return
     # ---- step ----
-    a = wk[W_TMP:W_TMP + 4]
+    a = wk[WK_TMP:WK_TMP + 4]
     ok = True
     for k in range(4):
         v = act[i, k]
@@ -1127,37 +902,37 @@ def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, w
         ncmd = u[U_NCMD:U_NCMD + 4]
         for k in range(4):
             x[X_PREV + k] = a[k]
-        nh = 4 * int(cfg[G_HIST])
+        nh = 4 * int(cfg[CFG_HIST])
         if nh > 0:  # action history, most recent first
             for k in range(nh - 1, 3, -1):
                 x[XD + k] = x[XD + k - 4]
             for k in range(4):
                 x[XD + k] = a[k]
-        # the action is held for G_REPEAT control periods (decision rate ctrl_freq / repeat);
+        # the action is held for CFG_REPEAT control periods (decision rate ctrl_freq / repeat);
         # the ctbr rate loop, wind, events, IMU and termination checks run every period;
         # reward terms are the means over the periods flown (the termination term: its value)
-        rep = int(cfg[G_REPEAT])
-        sums = wk[W_SUM:W_SUM + N_TERMS]
+        rep = int(cfg[CFG_REPEAT])
+        sums = wk[WK_SUM:WK_SUM + N_TERMS]
         flown = 0
         wrow = x[X_WIND:X_WIND + W.WIND_DIM]
         for period in range(rep):
             mode = _command(x, a, cfg, cmd)
-            if cfg[G_WIND_ON] > 0.0 and wrow[W.W_ON] > 0.0:
+            if cfg[CFG_WIND_ON] > 0.0 and wrow[W.W_ON] > 0.0:
                 st = C[i, C_STEP]
-                W.wind_step(wrow, C[i, C_KEY], C[i, C_EPISODE], st, float(st) * cfg[G_DT])
+                W.wind_step(wrow, C[i, C_KEY], C[i, C_EPISODE], st, float(st) * cfg[CFG_DT])
             sat = advance_vehicle(
                 x[X_STATE:X_STATE + STATE_DIM], x[X_PRM:X_PRM + PARAM_DIM], cmd, mode, fe, te,
-                wrow[W.W_OUT:W.W_OUT + 3], cfg[G_DT], int(cfg[G_SUBSTEPS]), sc,
+                wrow[W.W_OUT:W.W_OUT + 3], cfg[CFG_DT], int(cfg[CFG_SUBSTEPS]), sc,
                 x[X_WRENCH:X_WRENCH + 4], x[X_SF:X_SF + 3], ncmd, x[X_AERO:X_AERO + 6],
             )
             x[X_SAT] = 1.0 if sat else 0.0
             C[i, C_STEP] += np.uint64(1)
             step = C[i, C_STEP]
             if x[X_NEV] > 0.0:
-                t = float(step) * cfg[G_DT]
-                tp = float(step - np.uint64(1)) * cfg[G_DT]
+                t = float(step) * cfg[CFG_DT]
+                tp = float(step - np.uint64(1)) * cfg[CFG_DT]
                 if _events_changing(x, t, tp):
-                    _apply_params(x, cfg, t, wk[W_TMP + 4:W_TMP + 36])
+                    _apply_params(x, cfg, t, wk[WK_TMP + 4:WK_TMP + 36])
             _measure(x, C, i, cfg, wk)
             if rep == 1:
                 _observe(i, X, C, cfg, obs, Y, rew, term, trunc, 1, da2, wk)

@@ -14,7 +14,7 @@ from gymnasium.utils.env_checker import check_env, data_equivalence
 import quad_env
 from quad_env import scenarios
 from quad_env.envs import ENV_IDS, OBS_LAYOUT, QuadrotorEnv, Randomization
-from quad_env.envs import task as T
+from quad_env import records as rec
 from quad_env.params import validate_inertia
 from quad_env.sensors import ImuConfig
 
@@ -131,7 +131,7 @@ def test_info_keys_and_reward_terms_sum():
     a = hover_action(env)
     for _ in range(200):
         _, r, term, _, info = env.step(a + 0.05 * rng.standard_normal(4).astype(np.float32))
-        assert set(info["reward_terms"]) == set(T.REWARD_TERMS)
+        assert set(info["reward_terms"]) == set(rec.REWARD_TERMS)
         assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
         assert isinstance(r, float) and isinstance(info["saturated"], bool)
         if term:
@@ -292,19 +292,19 @@ def test_random_track_distribution_bounds():
         for Ji in J[:64]:
             validate_inertia(Ji)
         X = core.X
-        nev = X[:, T.X_NEV].astype(int)
+        nev = X[:, rec.X_NEV].astype(int)
         events += int(nev.sum())
         for i in np.flatnonzero(nev):
-            row = X[i, T.X_EV:T.X_EV + T.EVD]
-            assert r.event_time[0] <= row[T.EV_TIME] <= r.event_time[1]
-            assert row[T.EV_MASS] <= 1.5 * nominal.mass + 1e-15
-            Jt = row[T.EV_J:T.EV_J + 9].reshape(3, 3)
+            row = X[i, rec.X_EV:rec.X_EV + rec.EVD]
+            assert r.event_time[0] <= row[rec.EV_TIME] <= r.event_time[1]
+            assert row[rec.EV_MASS] <= 1.5 * nominal.mass + 1e-15
+            Jt = row[rec.EV_J:rec.EV_J + 9].reshape(3, 3)
             validate_inertia(Jt)
             assert np.all(np.diag(Jt) <= 60 * np.diag(nominal.inertia) * (1 + 1e-12))
-        tau = X[:, T.X_PRM + T.P_TAU]
+        tau = X[:, rec.X_PRM + rec.P_TAU]
         assert np.all((tau >= r.motor_time_constant[0]) & (tau <= r.motor_time_constant[1]))
-        kf = X[:, T.X_PRM + T.P_KF]
-        tw = 4 * kf * nominal.rotor_speed_max**2 / (X[:, T.X_PRM + T.P_MASS] * nominal.gravity)
+        kf = X[:, rec.X_PRM + rec.P_KF]
+        tw = 4 * kf * nominal.rotor_speed_max**2 / (X[:, rec.X_PRM + rec.P_MASS] * nominal.gravity)
         assert tw.min() >= 1.4 - 1e-12
     m = np.concatenate(masses)
     q = np.concatenate(ratios)
@@ -343,7 +343,7 @@ def test_every_termination_reason_is_reachable():
     # a non-finite state cannot be set through reset (states beyond the physical bounds are
     # refused); the kernel's guard still ends such an episode by name
     env.reset(seed=0)
-    env.unwrapped._core.X[0, T.X_STATE + 15] = 1e200
+    env.unwrapped._core.X[0, rec.X_STATE + 15] = 1e200
     _, r, term, _, info = env.step(h)
     assert term and np.isfinite(r) and info["termination"] == "non_finite"
     env3 = gym.make("quad_env/Hover-v0", ground_altitude=None, max_position_error=1e9,
@@ -351,7 +351,7 @@ def test_every_termination_reason_is_reachable():
     term, _, info, _ = _end(env3, zero_thrust, n=600)
     assert not term  # no ground, no region: it just falls
     # the vector env reports invalid actions (see test_vector_env)
-    assert set(T.TERMINATION_REASONS[1:]) == {"non_finite", "crash", "body_rate_limit",
+    assert set(rec.TERMINATION_REASONS[1:]) == {"non_finite", "crash", "body_rate_limit",
                                                "out_of_bounds", "invalid_action"}
 
 
@@ -438,13 +438,13 @@ def test_ramp_event_follows_params_at():
         assert info["true_mass"] == expect["mass"]
         assert np.array_equal(info["true_inertia"], expect["inertia"])
         x = core.X[0]
-        assert x[T.X_PRM + T.P_KF] == expect["k_f"]
-        assert x[T.X_PRM + T.P_TAU] == expect["motor_time_constant"]
+        assert x[rec.X_PRM + rec.P_KF] == expect["k_f"]
+        assert x[rec.X_PRM + rec.P_TAU] == expect["motor_time_constant"]
     # k_tau / k_f changed: the allocation matrix follows
     p = env.nominal_params.replace(k_f=5e-8)
-    assert np.allclose(core.X[0, T.X_PRM + T.P_A:T.X_PRM + T.P_A + 16],
+    assert np.allclose(core.X[0, rec.X_PRM + rec.P_A:rec.X_PRM + rec.P_A + 16],
                        p.allocation_matrix.ravel(), rtol=1e-12)
-    assert np.allclose(core.X[0, T.X_PRM + T.P_AINV:T.X_PRM + T.P_AINV + 16],
+    assert np.allclose(core.X[0, rec.X_PRM + rec.P_AINV:rec.X_PRM + rec.P_AINV + 16],
                        p.allocation_inverse.ravel(), rtol=1e-9)
 
 

@@ -14,6 +14,7 @@ import pytest
 import quad_env  # noqa: F401 (registers the ids)
 from quad_env import QuadrotorParams, trajectories
 from quad_env.envs import task as T
+from quad_env import records as rec
 from quad_env.envs.core import ObsOptions
 
 ALL_ON = dict(preview_steps=3, preview_dt=0.2, action_history=4, privileged=True)
@@ -29,14 +30,14 @@ def _actions(n, seed=0, lo=-0.3, hi=0.3):
 def test_default_layout_is_the_shipped_one():
     env = gym.make("quad_env/Helix-v0")
     assert env.observation_space.shape == (50,)
-    assert env.unwrapped.obs_layout == T.OBS_LAYOUT
-    assert T.obs_layout() == T.OBS_LAYOUT
+    assert env.unwrapped.obs_layout == rec.OBS_LAYOUT
+    assert rec.obs_layout() == rec.OBS_LAYOUT
 
 
 def test_layout_names_every_entry_and_tiles_the_observation():
     env = gym.make("quad_env/RandomTrack-v0", obs_options=ALL_ON)
     L = env.unwrapped.obs_layout
-    dim = 50 + 6 * 3 + 4 * 4 + T.PRIVILEGED_DIM
+    dim = 50 + 6 * 3 + 4 * 4 + rec.PRIVILEGED_DIM
     assert env.observation_space.shape == (dim,)
     assert L["preview_position"] == slice(50, 59) and L["preview_velocity"] == slice(59, 68)
     assert L["action_history"] == slice(68, 84)
@@ -47,7 +48,7 @@ def test_layout_names_every_entry_and_tiles_the_observation():
         if name != "privileged":
             cover[sl] += 1
     assert np.all(cover == 1)
-    assert [n for n, _ in T.PRIVILEGED_FIELDS] == [n for n in L if n.startswith("privileged_")]
+    assert [n for n, _ in rec.PRIVILEGED_FIELDS] == [n for n in L if n.startswith("privileged_")]
     obs, _ = env.reset(seed=0)
     assert obs.shape == (dim,) and env.observation_space.contains(obs)
 
@@ -154,7 +155,7 @@ def test_privileged_block_is_the_true_parameters_in_force(randomize):
                     nom.motor_time_constant, rel=1e-6)
             t = info["time"]
             ahead = [e for e in (10.0, 20.0) if e > t + 1e-9]
-            want = min(ahead) - t if ahead else T.PRIVILEGED_TIME_CAP
+            want = min(ahead) - t if ahead else rec.PRIVILEGED_TIME_CAP
             if not randomize:  # randomized episodes may add a mid-flight event
                 assert obs[L["privileged_time_to_event"]][0] == pytest.approx(want, abs=1e-5)
             np.testing.assert_array_equal(obs[L["privileged_wind"]], 0.0)
@@ -205,7 +206,7 @@ def test_action_repeat_equals_holding_the_action(action_type):
         np.testing.assert_array_equal(ho, fo)
         np.testing.assert_array_equal(hinfo["state"]["position"], finfo["state"]["position"])
         assert hinfo["time"] == pytest.approx(finfo["time"]) == pytest.approx(0.02 * (k + 1))
-        for name in T.REWARD_TERMS:
+        for name in rec.REWARD_TERMS:
             got = hinfo["reward_terms"][name]
             fast_terms = [t[name] for t in terms]
             if name == "smoothness":
@@ -264,7 +265,7 @@ def _drawn_tracks(venv, episodes: int):
     for e in range(episodes):
         venv.reset(seed=None if e else 0)
         for i in range(venv.num_envs):
-            out.append((int(X[i, T.X_CODE]), X[i, T.X_COEF:T.X_COEF + T.TRAJ_PARAMS].copy()))
+            out.append((int(X[i, rec.X_CODE]), X[i, rec.X_COEF:rec.X_COEF + rec.TRAJ_PARAMS].copy()))
     return out
 
 
@@ -347,7 +348,7 @@ def test_bad_learning_options_raise_naming_the_argument(kwargs, match):
 
 def test_obs_options_dataclass():
     o = ObsOptions(preview_steps=2, action_history=1, privileged=True)
-    assert o.extra_dim == 12 + 4 + T.PRIVILEGED_DIM
+    assert o.extra_dim == 12 + 4 + rec.PRIVILEGED_DIM
     assert o.layout()["privileged"].stop == 50 + o.extra_dim
 
 

@@ -144,11 +144,11 @@ def test_curriculum_schedule_and_application(tmp_path):
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=128, n_epochs=1, seed=0, device="cpu",
                 policy_kwargs=dict(net_arch=[8]))
     model.learn(512, callback=cb)
-    from quad_env.envs import task as T
+    from quad_env import records as rec
 
     g = venv.native._core.cfg
     # the last rollout started at 256 steps: smoothness 0.05 + 0.256 * 0.4
-    assert g[T.G_W + T.REWARD_TERMS.index("smoothness")] == pytest.approx(0.05 + 0.256 * 0.4)
+    assert g[rec.CFG_W + rec.REWARD_TERMS.index("smoothness")] == pytest.approx(0.05 + 0.256 * 0.4)
 
 
 @pytest.mark.parametrize("residual, entry", [
