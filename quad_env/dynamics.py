@@ -47,6 +47,7 @@ import numpy as np
 
 from quad_env import threads as _threads
 from quad_env import wind as _wind
+from quad_env.airframe import allocation_into
 from quad_env.params import QuadrotorParams, ground_effect_min_height, validate_inertia
 from quad_env.so3 import orthonormalize_into
 
@@ -1002,8 +1003,8 @@ class Plant:
                 p = base.replace(k_f=new_kf, k_tau=new_kt)  # validates
                 prm[row, P_KF] = p.k_f
                 prm[row, P_KTAU] = p.k_tau
-                prm[row, P_A : P_A + 16] = p.allocation_matrix.ravel()
-                prm[row, P_AINV : P_AINV + 16] = p.allocation_inverse.ravel()
+                allocation_into(prm[row], 0, np.asarray(p.rotor_spins, dtype=np.float64), 0,
+                                np.empty(32))
 
     # ---- stepping -------------------------------------------------------------------------
     def _forces(self) -> tuple[np.ndarray, np.ndarray]:

@@ -20,10 +20,11 @@ from quad_env import rng, scenarios, trajectories
 from quad_env import wind as wind_mod
 from quad_env.dynamics import pack_params
 from quad_env.envs import task as T
+from quad_env import airframe
 from quad_env import records as rec
 from quad_env.envs.registration import RANDOM_TRACK_SCENARIO, ensure_random_track_scenario
 from quad_env.params import QuadrotorParams
-from quad_env.scenarios import ParamEvent, Scenario
+from quad_env.scenarios import Scenario
 from quad_env.sensors import CF_NPARAM, ImuConfig
 from quad_env.threads import run_parallel
 from quad_env.validate import number as _num
@@ -337,22 +338,6 @@ class ObsOptions:
 ensure_random_track_scenario()
 
 
-def _pack_event(ev: ParamEvent, row: np.ndarray) -> None:
-    row[:] = np.nan
-    row[rec.EV_TIME] = ev.time
-    row[rec.EV_RAMP] = ev.ramp_duration
-    if ev.mass is not None:
-        row[rec.EV_MASS] = ev.mass
-    if ev.inertia is not None:
-        row[rec.EV_J:rec.EV_J + 9] = np.asarray(ev.inertia, dtype=np.float64).ravel()
-    if ev.k_f is not None:
-        row[rec.EV_KF] = ev.k_f
-    if ev.k_tau is not None:
-        row[rec.EV_KTAU] = ev.k_tau
-    if ev.motor_time_constant is not None:
-        row[rec.EV_TAU] = ev.motor_time_constant
-
-
 #: k_p (rad/s per rad) of the pose-corrected attitude filter (``estimator="pose"``): the
 #: attitude error decays at 5 rad/s, the gyro-bias estimate with k_i = k_p^2/4 (critical).
 POSE_FILTER_GAIN = 5.0
@@ -650,11 +635,8 @@ class EnvConfig:
             code, coeffs = self.trajectory.encode()
             g[rec.CFG_CODE] = code
             g[rec.CFG_COEF:rec.CFG_COEF + rec.TRAJ_PARAMS] = coeffs
-        events = sorted(sc.events, key=lambda e: e.time)  # stable, as scenarios.params_at
-        g[rec.CFG_NEV] = len(events)
         rows = g[rec.CFG_EV:rec.CFG_EV + rec.MAX_EVENTS * rec.EVD].reshape(rec.MAX_EVENTS, rec.EVD)
-        for k, ev in enumerate(events):
-            _pack_event(ev, rows[k])
+        g[rec.CFG_NEV], _ = airframe.pack_events(sc.events, rows)
         return g
 
 

@@ -47,6 +47,7 @@ import numpy as np
 from quad_env import threads as _threads
 from quad_env import rng
 from quad_env import wind as W
+from quad_env.airframe import apply_events, events_changing
 from quad_env.dynamics import MODE_ROTOR_SPEEDS, MODE_WRENCH, advance_vehicle
 from quad_env.records import (  # every packed layout, declared once
     PRV_MASS, PRV_INERTIA, PRV_MOTOR_LAG, PRV_TIME_TO_EVENT, PRV_WIND,
@@ -65,7 +66,7 @@ from quad_env.records import (  # every packed layout, declared once
     CFG_T_YAWRATE, CFG_W, CFG_WIND, CFG_WIND_ON, CF_NPARAM, C_DONE, C_EPISODE, C_KEY, C_STEP, EVD,
     EV_J, EV_KF, EV_KTAU, EV_MASS, EV_RAMP, EV_TAU, EV_TIME, GD, IMU_NPARAM, IMU_NSTATE,
     MAX_EVENTS, N_TERMS, OBS_DIM, O_ACC, O_MODE, O_PERR, O_PREV, O_RATES, O_RD, O_ROT, O_VERR,
-    PARAM_DIM, PRIVILEGED_TIME_CAP, P_A, P_AERO, P_AINV, P_DRAG, P_G, P_J, P_JINV, P_KF, P_KTAU,
+    PARAM_DIM, PRIVILEGED_TIME_CAP, P_A, P_AERO, P_DRAG, P_G, P_J, P_KF, P_KTAU,
     P_MASS, P_NMAX, P_TAU, STATE_DIM, TRAJ_OUT, TRAJ_PARAMS, U_CMD, U_FE, U_NCMD,
     U_TE, XD, X_ACC, X_AERO, X_BASE, X_BHAT, X_CODE, X_COEF, X_EV, X_GYRO, X_IMU, X_NEV, X_PREV,
     X_PRM, X_RHAT, X_SAT, X_SF, X_STATE, X_WALK, X_WIND, X_WRENCH, YD, Y_AERO, Y_CODE, Y_J, Y_MASS,
@@ -122,65 +123,6 @@ SCRATCH = Record("env_kernel_scratch", [
 WK = SCRATCH.size
 
 
-# ---------------------------------------------------------------------------------------------
-# Small numerical helpers
-# ---------------------------------------------------------------------------------------------
-@nb.njit(**_JIT)
-def _inv3_into(a, o, out, q):
-    """Inverse of the row-major 3x3 ``a[o:o+9]`` into ``out[q:q+9]`` (cofactors)."""
-    a0, a1, a2 = a[o], a[o + 1], a[o + 2]
-    a3, a4, a5 = a[o + 3], a[o + 4], a[o + 5]
-    a6, a7, a8 = a[o + 6], a[o + 7], a[o + 8]
-    c0 = a4 * a8 - a5 * a7
-    c1 = a5 * a6 - a3 * a8
-    c2 = a3 * a7 - a4 * a6
-    d = 1.0 / (a0 * c0 + a1 * c1 + a2 * c2)
-    out[q] = c0 * d
-    out[q + 1] = (a2 * a7 - a1 * a8) * d
-    out[q + 2] = (a1 * a5 - a2 * a4) * d
-    out[q + 3] = c1 * d
-    out[q + 4] = (a0 * a8 - a2 * a6) * d
-    out[q + 5] = (a2 * a3 - a0 * a5) * d
-    out[q + 6] = c2 * d
-    out[q + 7] = (a1 * a6 - a0 * a7) * d
-    out[q + 8] = (a0 * a4 - a1 * a3) * d
-
-
-@nb.njit(**_JIT)
-def _inv4_into(x, o, q, m):
-    """Inverse of the row-major 4x4 ``x[o:o+16]`` into ``x[q:q+16]`` (Gauss-Jordan with partial
-    pivoting); ``m`` is (>= 32,) scratch."""
-    for r in range(4):
-        for c in range(4):
-            m[8 * r + c] = x[o + 4 * r + c]
-            m[8 * r + 4 + c] = 1.0 if r == c else 0.0
-    for col in range(4):
-        piv = col
-        best = abs(m[8 * col + col])
-        for r in range(col + 1, 4):
-            v = abs(m[8 * r + col])
-            if v > best:
-                best = v
-                piv = r
-        if piv != col:
-            for c in range(8):
-                t = m[8 * col + c]
-                m[8 * col + c] = m[8 * piv + c]
-                m[8 * piv + c] = t
-        inv = 1.0 / m[8 * col + col]
-        for c in range(8):
-            m[8 * col + c] *= inv
-        for r in range(4):
-            if r != col:
-                f = m[8 * r + col]
-                if f != 0.0:
-                    for c in range(8):
-                        m[8 * r + c] -= f * m[8 * col + c]
-    for r in range(4):
-        for c in range(4):
-            x[q + 4 * r + c] = m[8 * r + 4 + c]
-
-
 @nb.njit(**_JIT)
 def _u(key, ep, idx):
     return rng.uniform(key, ep, np.uint64(0), np.uint64(idx))
@@ -225,83 +167,9 @@ def _draw_inertia(key, ep, base_idx, cfg, x, out_off):
 
 
 @nb.njit(**_JIT)
-def _ramp(t0, ramp, before, target, t):
-    if ramp == 0.0 or t >= t0 + ramp:
-        return target
-    return before + (target - before) * ((t - t0) / ramp)
-
-
-@nb.njit(**_JIT)
-def _field_at(x, col, width, base_off, t, out, oo, tmp):
-    """Value of an event field (``col`` in the event rows, ``width`` floats) in force at ``t``,
-    with ``scenarios.params_at`` semantics (events sorted by time), into ``out[oo:oo+width]``.
-    ``tmp`` is (>= width,) scratch holding the value in force before the current event."""
-    nev = int(x[X_NEV])
-    cur = -1
-    for e in range(nev):
-        r = X_EV + e * EVD
-        if math.isnan(x[r + col]):
-            continue
-        te = x[r + EV_TIME]
-        if te > t:
-            break
-        if cur < 0:
-            for k in range(width):
-                tmp[k] = x[base_off + k]
-        else:
-            rc = X_EV + cur * EVD
-            for k in range(width):
-                tmp[k] = _ramp(x[rc + EV_TIME], x[rc + EV_RAMP], tmp[k], x[rc + col + k], te)
-        cur = e
-    if cur < 0:
-        for k in range(width):
-            out[oo + k] = x[base_off + k]
-    else:
-        rc = X_EV + cur * EVD
-        for k in range(width):
-            out[oo + k] = _ramp(x[rc + EV_TIME], x[rc + EV_RAMP], tmp[k], x[rc + col + k], t)
-
-
-@nb.njit(**_JIT)
-def _apply_params(x, cfg, t, tmp):
-    """Write the true parameters in force at ``t`` into ``x[X_PRM:]`` (mass, J, J^-1, k_f,
-    k_tau, motor time constant; the allocation matrix when k_tau/k_f changes)."""
-    b = X_BASE
-    _field_at(x, EV_MASS, 1, b + B_MASS, t, x, X_PRM + P_MASS, tmp)
-    _field_at(x, EV_J, 9, b + B_J, t, x, X_PRM + P_J, tmp)
-    _inv3_into(x, X_PRM + P_J, x, X_PRM + P_JINV)
-    kf_old = x[X_PRM + P_KF]
-    kt_old = x[X_PRM + P_KTAU]
-    _field_at(x, EV_KF, 1, b + B_KF, t, x, X_PRM + P_KF, tmp)
-    _field_at(x, EV_KTAU, 1, b + B_KTAU, t, x, X_PRM + P_KTAU, tmp)
-    _field_at(x, EV_TAU, 1, b + B_TAU, t, x, X_PRM + P_TAU, tmp)
-    kf = x[X_PRM + P_KF]
-    kt = x[X_PRM + P_KTAU]
-    if kf == kf_old and kt == kt_old:
-        return
-    # the allocation matrix depends on k_tau / k_f only (its yaw row is -s_i k_tau / k_f)
-    ratio = kt / kf
-    nominal = cfg[CFG_PRM + P_KTAU] / cfg[CFG_PRM + P_KF]
-    if abs(ratio - nominal) <= 1e-12 * abs(nominal):
-        if x[X_PRM + P_A + 12] != cfg[CFG_PRM + P_A + 12]:
-            for k in range(32):
-                x[X_PRM + P_A + k] = cfg[CFG_PRM + P_A + k]
-    elif x[X_PRM + P_A + 12] != -cfg[CFG_SPIN] * ratio:
-        for k in range(4):
-            x[X_PRM + P_A + 12 + k] = -cfg[CFG_SPIN + k] * ratio
-        _inv4_into(x, X_PRM + P_A, X_PRM + P_AINV, tmp)
-
-
-@nb.njit(**_JIT)
-def _events_changing(x, t, t_prev):
-    """True when an event changes a parameter somewhere in ``(t_prev, t]``."""
-    nev = int(x[X_NEV])
-    for e in range(nev):
-        r = X_EV + e * EVD
-        te = x[r + EV_TIME]
-        if te <= t and t_prev < te + x[r + EV_RAMP]:
-            return True
-    return False
+def _apply_events(x, cfg, t, tmp):
+    """The true parameters in force at ``t`` into ``x[X_PRM:]`` (``quad_env.airframe``)."""
+    apply_events(x, X_EV, int(x[X_NEV]), X_BASE, t, x, X_PRM, cfg, CFG_PRM, cfg, CFG_SPIN, tmp)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -458,9 +326,9 @@ def _reset_vehicle(i, X, C, cfg, wk):
                 j -= 1
             nev += 1
     x[X_NEV] = nev
-    # X_PRM holds the nominal airframe (its allocation matrix) here; _apply_params updates
+    # X_PRM holds the nominal airframe (its allocation matrix) here; _apply_events updates
     # the allocation rows if k_tau / k_f differs at t = 0
-    _apply_params(x, cfg, 0.0, wk[WK_TMP:WK_TMP + 32])
+    _apply_events(x, cfg, 0.0, wk[WK_TMP:WK_TMP + 32])
     # trajectory
     family = _track_family(key, ep, cfg) if cfg[CFG_TRACK] > 0.0 else 0
     if family > 0:
@@ -931,8 +799,8 @@ def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, w
             if x[X_NEV] > 0.0:
                 t = float(step) * cfg[CFG_DT]
                 tp = float(step - np.uint64(1)) * cfg[CFG_DT]
-                if _events_changing(x, t, tp):
-                    _apply_params(x, cfg, t, wk[WK_TMP + 4:WK_TMP + 36])
+                if events_changing(x, X_EV, int(x[X_NEV]), t, tp):
+                    _apply_events(x, cfg, t, wk[WK_TMP + 4:WK_TMP + 36])
             _measure(x, C, i, cfg, wk)
             if rep == 1:
                 _observe(i, X, C, cfg, obs, Y, rew, term, trunc, 1, da2, wk)
