@@ -1,8 +1,8 @@
 """``python -m evaluate paper``: the paper's Table 2 and Figures 2-5, regenerated from scratch.
 
 Runs every scenario of ``../shared/equations.md`` section 10 with every controller it concerns,
-through the closed-loop runner ``policies.simulate.fly`` (real plant: mixer with saturation
-priority, rotor limits, the scenario's motor lag and IMU), and writes into ``--out`` (default
+through the closed-loop rollout ``evaluate.rollout.fly`` (the environment's compiled core: real
+plant, mixer with saturation priority, rotor limits, the scenario's motor lag and IMU), and writes into ``--out`` (default
 ``results/paper``), each file atomically (``evaluate.io``):
 
 * ``table2.md``: our Table 2 beside the paper's numbers (position MSE per axis on the helix over
@@ -190,8 +190,10 @@ def _root() -> Path:
 #: the modules a ``fly`` run executes (their sources key the cache)
 FINGERPRINT_MODULES = (
     "quad_env.params", "quad_env.so3", "quad_env.rng", "quad_env.dynamics", "quad_env.sensors",
-    "quad_env.trajectories", "quad_env.scenarios", "policies.allocation", "policies.core",
-    "policies.gains", "policies.simulate",
+    "quad_env.trajectories", "quad_env.scenarios", "quad_env.records", "quad_env.airframe",
+    "quad_env.wind", "quad_env.envs.task", "quad_env.envs.core", "quad_env.envs.vector_env",
+    "policies.allocation", "policies.core", "policies.gains", "policies.geometric",
+    "evaluate.rollout",
 )
 
 
@@ -224,9 +226,10 @@ def _gains_for(spec: RunSpec):
 
 
 def run_key(spec: RunSpec, seed: int, fingerprint: str) -> str:
-    from policies.simulate import law_code
+    from policies import core
 
-    gains = _gains_for(spec).pack(law_code(spec.controller))
+    law = {name: code for code, name in core.LAW_NAMES.items()}[spec.controller]
+    gains = _gains_for(spec).pack(law)
     cfg = dict(asdict(spec), seed=int(seed), gains=[float(x).hex() for x in gains],
                code=fingerprint, t_start=T_START)
     return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:24]
@@ -283,7 +286,7 @@ def _rotor_rpm(applied_wrench: np.ndarray, params) -> np.ndarray:
 
 def _summarize(spec: RunSpec, res: dict, sc) -> dict:
     from quad_env import so3
-    from policies.simulate import tracking_mse
+    from evaluate.rollout import tracking_mse
 
     t = res["t"]
     dt = float(res["ctrl_dt"])
@@ -418,7 +421,7 @@ def _series(spec: RunSpec, res: dict, sc) -> dict[str, np.ndarray]:
 def execute(spec: RunSpec, seed: int) -> tuple[dict, dict]:
     """Fly one run; returns (summary, series)."""
     from quad_env import scenarios
-    from policies.simulate import fly
+    from evaluate.rollout import fly
 
     sc = scenarios.get(spec.scenario)
     res = fly(sc, spec.controller, gains=_gains_for(spec), num_vehicles=spec.num_vehicles,
@@ -568,11 +571,9 @@ def format_learned(section: dict, durations: dict) -> str:
              f"and action path; one episode, the helix {durations['helix']:g} s and the figure-8 "
              f"{durations['figure8']:g} s long, MSE over t >= {T_START:g} s). "
              f"`{LEARNED_REFERENCE}` is the adaptive controller on the same path, the reference "
-             "for these rows. It follows the table above's `policies.simulate.fly` run to "
-             "about 1e-9 m until the controller first saturates (the helix and figure-8 "
-             "starts); from there the numbers differ, because the environment clips each "
-             "component of the normalized action to [-1, 1] where `fly` hands the wrench to "
-             "the mixer after its own yaw limit. The learned models are the shipped ones "
+             "for these rows. It is the closed loop of the table above (`evaluate.rollout.fly` "
+             "flies the same environment core; the controller's action reaches the plant's "
+             "mixer unclipped in both); the numbers differ only by the episode's seed. The learned models are the shipped ones "
              "(`policies.load_pretrained`), trained on `quad_env/RandomTrack-v0`, never on these "
              "tracks; `python -m evaluate compare` has the same policies over 10 seeds and the "
              "randomized condition.")
@@ -903,7 +904,7 @@ def format_markdown(rows: list[dict], f8rows: list[dict], flip: dict, claims: li
     L.append("Methods: " + "; ".join(f"{METHOD[c]} = {METHOD_LONG[c]}" for c in
                                      ("lee", "lee-adaptive", "logmap", "adaptive")) + ". "
              "Matched gains (equations.md section 7). \"diverged\": the position error "
-             "exceeded 100 m or the command went non-finite (`policies.simulate.fly` then stops "
+             "exceeded 100 m or the command went non-finite (`evaluate.rollout.fly` then stops "
              "flying that vehicle); the paper's simulator kept integrating, hence its finite "
              "numbers for [22] under J.")
     L.append("")

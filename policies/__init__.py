@@ -3,8 +3,8 @@
 ``policies.make(name, env)`` builds one for an environment (``"adaptive"``, ``"lee"``,
 ``"lee-adaptive"``, ``"logmap"``); each is an SB3 ``PolicyPredictor``
 (``predict(obs, state, episode_start, deterministic) -> (action, state)``). The compiled cores
-are in ``policies.core``, the gains in ``policies.gains``, a plant-only closed-loop simulator in
-``policies.simulate``. Nothing here imports torch (``policies.residual`` / ``policies.pretrained``
+are in ``policies.core``, the gains in ``policies.gains``; closed-loop rollouts through the
+environment's core are ``evaluate.rollout.fly``. Nothing here imports torch (``policies.residual`` / ``policies.pretrained``
 import it lazily).
 """
 
@@ -76,7 +76,7 @@ def warmup() -> None:
     """Compile (or load from the cache) every kernel of this package once."""
     import numpy as np
 
-    from policies import core, simulate  # noqa: F401
+    from policies import core
 
     for law in range(4):
         pol = REGISTRY[core.LAW_NAMES[law]]()

@@ -105,11 +105,12 @@ def _predict_one(obs, idx, st, nst, g, dt, o, inp, wr, nr, V, M, act):
         return
     if mode == 0 and o[_O_YAWLIM] > 0.5:
         limit_yaw_one(wr, ainv, o[_O_FMIN], o[_O_FMAX])
-    act[0] = _clip1(2.0 * wr[0] / o[_O_MAXF] - 1.0)
-    if mode == 0:
+    if mode == 0:  # not clipped: the plant's mixer decides what the rotors give
+        act[0] = 2.0 * wr[0] / o[_O_MAXF] - 1.0
         for k in range(3):
-            act[1 + k] = _clip1(wr[1 + k] / o[_O_MAXTAU + k])
+            act[1 + k] = wr[1 + k] / o[_O_MAXTAU + k]
     else:
+        act[0] = _clip1(2.0 * wr[0] / o[_O_MAXF] - 1.0)
         for k in range(3):
             wdb = nst[core.ST_WERR + k] + inp[core.IN_W + k]
             act[1 + k] = _clip1((wdb + o[_O_KATT + k] * nst[core.ST_RERR + k]) / o[_O_RATE + k])
@@ -457,6 +458,8 @@ class GeometricPolicy:
             projection_active_inertia=st[:, core.ST_ACTIVE_J].copy(),
             h_max_mass=st[:, core.ST_HMAX_M].copy(),
             h_max_inertia=st[:, core.ST_HMAX_J].copy(),
+            xi=st[:, core.ST_XI:core.ST_XI + 6].copy(),
+            bound_active=st[:, core.ST_SAT].copy(),
         )
 
     def __repr__(self) -> str:

@@ -112,7 +112,7 @@ SCRATCH = Record("env_kernel_scratch", [
     Field("command", 4), Field("external_force", 3), Field("external_torque", 3),
     Field("specific_force", 3), Field("rotor_speed_cmd", 4),
     Field("reference", TRAJ_OUT),
-    Field("tmp", 29, "short-lived values inside one helper"),
+    Field("tmp", 40, "short-lived values inside one helper"),
     Field("matrix", 16, "a 3x3 (or 4x4 inverse) work matrix"),
     Field("raw_obs", OBS_DIM, "the base observation before clipping"),
     Field("preview_reference", TRAJ_OUT, "a second reference sample (preview)"),
@@ -683,8 +683,12 @@ def _observe_extras(i, X, C, cfg, obs, wk):
 # One vehicle, one operation
 # ---------------------------------------------------------------------------------------------
 @nb.njit(**_JIT)
-def _command(x, a, cfg, cmd):
-    """Physical command for the clipped action ``a`` (4,) into ``cmd``; returns the plant mode."""
+def _command(x, a, a_raw, cfg, cmd):
+    """Physical command for the action into ``cmd``; returns the plant mode. ``a`` is the action
+    clipped into the box, ``a_raw`` the action as given: a thrust-torque command is scaled from
+    ``a_raw`` and left to the plant's mixer (its priority decides what the rotors give: one
+    place for an infeasible command, whoever sends it); motor speeds are clipped by the plant
+    alike, and ctbr rates come from ``a`` (the box is the rate limit)."""
     at = int(cfg[CFG_ACTION])
     if at == ACT_MOTOR_SPEEDS:
         lo = cfg[CFG_NMIN]
@@ -692,11 +696,12 @@ def _command(x, a, cfg, cmd):
         for k in range(4):
             cmd[k] = lo + 0.5 * (a[k] + 1.0) * span
         return MODE_ROTOR_SPEEDS
-    cmd[0] = 0.5 * (a[0] + 1.0) * cfg[CFG_MAX_THRUST]
     if at == ACT_THRUST_TORQUE:
+        cmd[0] = 0.5 * (a_raw[0] + 1.0) * cfg[CFG_MAX_THRUST]
         for k in range(3):
-            cmd[1 + k] = a[1 + k] * cfg[CFG_MAX_TORQUE + k]
+            cmd[1 + k] = a_raw[1 + k] * cfg[CFG_MAX_TORQUE + k]
         return MODE_WRENCH
+    cmd[0] = 0.5 * (a[0] + 1.0) * cfg[CFG_MAX_THRUST]
     # ctbr: tau = J_nom K (w_c - w_m) + w_m x J_nom w_m
     w0 = x[X_GYRO]
     w1 = x[X_GYRO + 1]
@@ -747,11 +752,13 @@ def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, w
         return
     # ---- step ----
     a = wk[WK_TMP:WK_TMP + 4]
+    a_raw = wk[WK_TMP + 36:WK_TMP + 40]
     ok = True
     for k in range(4):
         v = act[i, k]
         if not math.isfinite(v):
             ok = False
+        a_raw[k] = v
         a[k] = min(max(v, -1.0), 1.0)
     if not ok:
         _observe(i, X, C, cfg, obs, Y, rew, term, trunc, 2, 0.0, wk)
@@ -784,7 +791,7 @@ def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, w
         flown = 0
         wrow = x[X_WIND:X_WIND + W.WIND_DIM]
         for period in range(rep):
-            mode = _command(x, a, cfg, cmd)
+            mode = _command(x, a, a_raw, cfg, cmd)
             if cfg[CFG_WIND_ON] > 0.0 and wrow[W.W_ON] > 0.0:
                 st = C[i, C_STEP]
                 W.wind_step(wrow, C[i, C_KEY], C[i, C_EPISODE], st, float(st) * cfg[CFG_DT])

@@ -1,5 +1,5 @@
 """Paper behaviour (helix, flip) on the real plant (rotor saturation, the scenario's motor
-lag), through ``policies.simulate.fly``. (The projection test under noise is in
+lag), through ``evaluate.rollout.fly``. (The projection test under noise is in
 test_policy_api.py: it runs through the environment's fused IMU + filter kernel.)
 
 MSE convention (``equations.md`` section 10): position MSE per axis over the tracking phase
@@ -13,7 +13,7 @@ import pytest
 
 from quad_env import scenarios
 
-from policies.simulate import fly, tracking_mse
+from evaluate.rollout import fly, tracking_mse
 
 
 @pytest.mark.parametrize("controller", ["adaptive", "lee", "lee-adaptive", "logmap"])

@@ -15,7 +15,7 @@ import policies
 from policies import core
 from policies.gains import GeometricGains
 from policies.geometric import DEFAULT_OBS_LAYOUT
-from policies.simulate import fly, tracking_mse
+from evaluate.rollout import fly, tracking_mse
 
 QuadrotorEnv = pytest.importorskip("quad_env.envs").QuadrotorEnv
 
@@ -40,7 +40,7 @@ def test_registry():
 
 
 def test_no_torch_at_import():
-    code = "import sys, policies, policies.simulate; assert 'torch' not in sys.modules, 'torch'"
+    code = "import sys, policies, evaluate.rollout; assert 'torch' not in sys.modules, 'torch'"
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -172,7 +172,7 @@ def test_action_types_hold_hover_after_a_push(action_type):
 
 
 def test_env_helix_matches_the_simulator():
-    """The env and policies.simulate.fly give the same closed loop (within float32 obs)."""
+    """The single env and evaluate.rollout.fly (the vector env core) are one closed loop."""
     env = QuadrotorEnv("helix-nominal")
     pol = policies.make("adaptive", env)
     errs, _ = _run_env(env, pol, 12000)
@@ -180,7 +180,7 @@ def test_env_helix_matches_the_simulator():
     mse_env = np.mean(errs[t >= 10.0] ** 2, axis=0)
     mse_fly = tracking_mse(fly("helix-nominal", "adaptive"))[0]
     assert np.all(mse_env < 2e-3)
-    np.testing.assert_allclose(mse_env, mse_fly, rtol=0.2, atol=2e-5)
+    np.testing.assert_allclose(mse_env, mse_fly, rtol=1e-9, atol=0.0)
 
 
 def test_projection_through_the_env_with_noise():

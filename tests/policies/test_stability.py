@@ -15,7 +15,7 @@ from quad_env.params import QuadrotorParams
 
 from policies import core
 from policies.gains import PAPER_INERTIA_JUMP, GeometricGains
-from policies.simulate import fly
+from evaluate.rollout import fly
 from tests.policies.helpers import (attitude_errors, attitude_reference, exact_gains, mambo_with,
                                     position_reference, random_rotations, run_attitude_loop,
                                     run_translation_loop, v2, v4, v5, worst_increase)
@@ -32,10 +32,10 @@ def test_attitude_from_500_random_attitudes(controller):
 
     Excluded by the theories: exactly 180 deg (an equilibrium of [16]'s trace error, the cut
     locus of the log map, where [17]'s error is undefined); the sample stays below 179 deg."""
-    from policies.simulate import LAWS
+    from policies import core
 
     g = GeometricGains.mambo()
-    G = g.pack(LAWS[controller])
+    G = g.pack({name: code for code, name in core.LAW_NAMES.items()}[controller])
     rng = np.random.default_rng(4)
     R0 = random_rotations(500, np.radians(179.0), rng)
     worst = 0.0
@@ -155,7 +155,7 @@ def test_flip_freezes_the_inertia_estimate_by_default():
     """The flip's w_d step lies outside Assumption 1: the inertia law is frozen in the
     attitude-only segment, so J_hat leaves the segment as it entered it and the roll torque
     (about the axes the flip does not turn) stays zero."""
-    from policies.simulate import fly
+    from evaluate.rollout import fly
 
     r = fly("flip", "adaptive", duration=16.0)
     seg = (r["t"] >= 15.0) & (r["t"] < 15.5)
