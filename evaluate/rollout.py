@@ -213,7 +213,7 @@ def fly(scenario, controller: str = "adaptive", *, gains=None, num_vehicles: int
             diverged |= newly
             div_time[newly] = (k + 1) * ctrl_dt
             if diverged.all():
-                pad_at = k + 1
+                pad_at = k  # the last sample recorded
                 break
         obs = np.where(diverged[:, None], np.nan_to_num(obs), obs)
     env.close()
