@@ -16,9 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -122,12 +120,9 @@ def main(argv=None) -> int:
         print(f"| {name} | {n} | {res['crashes']}{why} | {res['mse_total_mean']:.4g} / "
               f"{res['mse_total_max']:.4g} | {res['m_hat_final']:.4f} |", flush=True)
     if args.json_path:
-        d = os.path.dirname(os.path.abspath(args.json_path))
-        os.makedirs(d, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=d, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump(rows, f, indent=1)
-        os.replace(tmp, args.json_path)
+        from quad_env.atomic import write_json
+
+        write_json(args.json_path, rows)
     return 0
 
 

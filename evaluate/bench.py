@@ -900,7 +900,7 @@ def plot_scaling(result: dict, path: str | os.PathLike) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from evaluate.io import save_figure
+    from quad_env.atomic import save_figure
 
     series: dict[str, list[tuple[int, float, float]]] = {}
     labels = {"plant": "ours: plant.step_wrench",
@@ -979,7 +979,7 @@ def run_bench(which: str = "all", quick: bool = False, json_path: str | None = N
         print("[bench] targets:\n" + format_targets(result["targets"]), flush=True)
     print(f"[bench] load average at the end {result['load_end']}; {result['wall_time_s']:.0f} s")
     if json_path:
-        from evaluate.io import write_json
+        from quad_env.atomic import write_json
 
         write_json(json_path, result)
         print(f"[bench] wrote {json_path}")

@@ -342,7 +342,7 @@ def plot(rows: list[dict], path: Path) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from evaluate.io import save_figure
+    from quad_env.atomic import save_figure
 
     keys = []
     for r in rows:
@@ -453,7 +453,7 @@ def resolve_args(args: argparse.Namespace) -> dict:
 
 
 def main(args: argparse.Namespace) -> int:
-    from evaluate.io import write_json, write_text
+    from quad_env.atomic import write_json, write_text
 
     r = resolve_args(args)
     episodes, duration, tracks, conditions = r["episodes"], r["duration"], r["tracks"], r["conditions"]

@@ -4,7 +4,7 @@ Every function takes the decimated time series that ``evaluate.paper`` keeps (di
 arrays: ``t``, ``position``, ``ref_position``, ``velocity``, ``rotation`` (T, 9 row-major),
 ``r_err``, ``m_hat``, ``true_mass``, ``J_err``, ``thrust_cmd``, ``torque_cmd``,
 ``applied_wrench``, ``rotor_rpm``, ``attitude_mode``; NaN after a divergence) and writes one PNG
-atomically (``evaluate.io.save_figure``). Matplotlib's object API only (no pyplot state, no
+atomically (``quad_env.atomic.save_figure``). Matplotlib's object API only (no pyplot state, no
 display). Plots show North ``x``, East ``y`` and the altitude ``h = -z`` (NED).
 """
 
@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from evaluate.io import save_figure
+from quad_env.atomic import save_figure
 
 __all__ = ["jl_inv_bounds", "fig2", "fig3", "fig4", "fig5", "ROW_STYLE", "PAPER_JUMPS",
            "panel_letters"]

@@ -3,7 +3,7 @@
 Runs every scenario of ``../shared/equations.md`` section 10 with every controller it concerns,
 through the closed-loop runner ``policies.simulate.fly`` (real plant: mixer with saturation
 priority, rotor limits, the scenario's motor lag and IMU), and writes into ``--out`` (default
-``results/paper``), each file atomically (``evaluate.io``):
+``results/paper``), each file atomically (``quad_env.atomic``):
 
 * ``table2.md``: our Table 2 beside the paper's numbers (position MSE per axis on the helix over
   the tracking phase ``t >= 10 s`` of the 60 s run starting at rest at (0, 0, -5)), the rows the
@@ -64,7 +64,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from evaluate.io import atomic_write, write_json, write_text
+from quad_env.atomic import atomic_write, write_json, write_text
 
 __all__ = [
     "CONTROLLERS", "METHOD", "PAPER_TABLE2", "PAPER_ROWS", "RunSpec", "plan", "run_paper",

@@ -174,25 +174,19 @@ class MLPPolicy:
     def save(self, weights_path: str | Path) -> dict:
         """Write the weights (atomically: temporary file, then rename) and return the
         ``policy_network`` record with their SHA-256."""
-        import os
-        import tempfile
-
         from safetensors.numpy import save_file
 
-        weights_path = Path(weights_path)
-        fd, tmp = tempfile.mkstemp(prefix=f".{weights_path.name}.", suffix=".tmp", dir=weights_path.parent)
-        os.close(fd)
-        try:
+        from quad_env.atomic import atomic_write
+
+        digest = []
+
+        def write(tmp: str) -> None:
             save_file({k: np.ascontiguousarray(v) for k, v in self.tensors().items()}, tmp,
                       metadata={"format": FORMAT})
-            os.chmod(tmp, 0o644)
-            digest = sha256_file(tmp)
-            os.replace(tmp, weights_path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return {**self.spec(), "sha256": digest}
+            digest.append(sha256_file(tmp))
+
+        atomic_write(weights_path, write)
+        return {**self.spec(), "sha256": digest[0]}
 
     # ---- inference -----------------------------------------------------------------------
     def _latent(self, x: np.ndarray) -> np.ndarray:

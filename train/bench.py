@@ -193,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         rows = bench(a.env, [int(x) for x in a.n_envs.split(",")], a.steps, a.residual)
     if a.json:
-        from evaluate.io import write_json
+        from quad_env.atomic import write_json
 
         write_json(a.json, {"rows": rows, "cpus": os.cpu_count()})
     return 0

@@ -38,6 +38,8 @@ from typing import Any
 
 import numpy as np
 
+from quad_env.atomic import write_json
+
 __all__ = ["save_checkpoint", "latest_checkpoint", "find_checkpoint", "verify_folder",
            "write_manifest", "write_json_atomic", "save_model_dir", "MANIFEST",
            "vecnormalize_state", "restore_vecnormalize"]
@@ -47,20 +49,9 @@ MANIFEST = "manifest.json"
 
 
 def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2, sort_keys=True, default=_default)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """``quad_env.atomic.write_json`` with this package's lenient encoder (``_default``: a
+    config may hold a callable or another object, written as its name or ``repr``)."""
+    return write_json(path, data, default=_default)
 
 
 def _default(o):

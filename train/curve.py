@@ -17,7 +17,6 @@ episode is infinite).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -95,7 +94,7 @@ def plot_curve(rows: list[dict], path: str | Path, title: str = "", reference: d
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from evaluate.io import save_figure
+    from quad_env.atomic import save_figure
 
     tracks = list(dict.fromkeys(r["track"] for r in rows))
     n = max(1, len(tracks))

@@ -22,14 +22,11 @@ trust, and only with the explicit flag)::
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
+from quad_env.atomic import copy_file
 from train.checkpoint import write_json_atomic
 
 __all__ = ["export", "main", "mlp_from_sb3", "write_policy", "convert_sb3_zip"]
@@ -136,19 +133,6 @@ def policy_meta(cfg) -> dict:
 # --------------------------------------------------------------------------------------------
 # run folder -> shipped files
 # --------------------------------------------------------------------------------------------
-def _copy_atomic(src: Path, dst: Path) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{dst.name}.", suffix=".tmp", dir=dst.parent)
-    os.close(fd)
-    try:
-        shutil.copyfile(src, tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, dst)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _env_facts(cfg) -> tuple[str | None, int]:
     from train.envs import make_single
 
@@ -205,7 +189,7 @@ def export(run_dir: str | Path, name: str, *, dest: str | Path | None = None, be
         "obs_normalization": record.get("obs_normalization"),
         **(extra or {}),
     }
-    _copy_atomic(src / "policy.safetensors", dest / f"{name}.safetensors")
+    copy_file(src / "policy.safetensors", dest / f"{name}.safetensors")
     write_json_atomic(dest / f"{name}.json", meta)
     print(f"[export] {src / 'policy.safetensors'} -> {dest / (name + '.safetensors')} (+ {name}.json)")
     return dest / f"{name}.safetensors"

@@ -66,7 +66,7 @@ def _algo_kwargs(cfg: TrainConfig) -> dict:
 def write_config(cfg: TrainConfig, out: Path) -> None:
     import yaml
 
-    from evaluate.io import write_text
+    from quad_env.atomic import write_text
 
     write_text(out / "config.yml", yaml.safe_dump(cfg.to_dict(), sort_keys=True))
 
@@ -83,7 +83,7 @@ def read_config(out: str | os.PathLike) -> TrainConfig:
 
 
 def _write_history(out: Path, history: list[dict]) -> None:
-    from evaluate.io import write_text
+    from quad_env.atomic import write_text
 
     if not history:
         return

@@ -407,7 +407,7 @@ def run_trial(params: dict, sweep: dict, report: Callable[[dict], None] | None =
     latest checkpoint, or (run folder complete) skips training; evaluates; writes
     ``sweep_result.json`` atomically; reports the final metrics. Returns them."""
     from evaluate.cluster import set_worker_threads
-    from evaluate.io import write_json, write_text
+    from quad_env.atomic import write_json, write_text
     from train.run import read_config, train
 
     if report is None:
@@ -608,7 +608,7 @@ def plot_summary(summary: list[dict], path: Path) -> Path | None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from evaluate.io import save_figure
+    from quad_env.atomic import save_figure
 
     cases = _cases(summary)
     if not cases:
@@ -646,7 +646,7 @@ def plot_summary(summary: list[dict], path: Path) -> Path | None:
 def write_summary(out: str | os.PathLike, spec: SweepSpec, plot: bool = True) -> dict:
     """``trials.csv``, ``summary.{md,csv,json,png}`` in ``out`` from its run folders (each file
     written atomically). Returns ``{"trials", "summary"}``."""
-    from evaluate.io import write_json, write_text
+    from quad_env.atomic import write_json, write_text
 
     out = Path(out)
     trials = collect_trials(out)
@@ -735,7 +735,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     import yaml
 
-    from evaluate.io import write_text
+    from quad_env.atomic import write_text
 
     if args.config is None and not (args.resume and args.out):
         raise SystemExit("--config SWEEP.yml is needed (or --out DIR --resume to continue a sweep)")

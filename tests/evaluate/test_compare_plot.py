@@ -20,7 +20,7 @@ def test_compare_plot_draws_markers_at_the_values(tmp_path, monkeypatch):
             rows.append(dict(policy=pol, track=track, condition="nominal", mse=mse * scale,
                              mse_std=0.1 * mse * scale, crash_rate=0.0))
     figs = []
-    monkeypatch.setattr("evaluate.io.save_figure", lambda fig, path, **k: figs.append(fig))
+    monkeypatch.setattr("quad_env.atomic.save_figure", lambda fig, path, **k: figs.append(fig))
     compare.plot(rows, tmp_path / "compare.png")
     (ax,) = figs[0].axes
     bars = [p for p in ax.patches if isinstance(p, Rectangle) and p.get_height() > 0]
