@@ -38,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.atomic import write_json
+from quad_env.atomic import json_default, write_json
 
 __all__ = ["save_checkpoint", "latest_checkpoint", "find_checkpoint", "verify_folder",
            "write_manifest", "write_json_atomic", "save_model_dir", "MANIFEST",
@@ -55,17 +55,10 @@ def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
 
 
 def _default(o):
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    if callable(o):
-        return getattr(o, "__qualname__", repr(o))
-    return repr(o)
+    try:
+        return json_default(o)  # numpy, paths
+    except TypeError:
+        return getattr(o, "__qualname__", repr(o)) if callable(o) else repr(o)
 
 
 def vecnormalize_state(vn) -> dict:

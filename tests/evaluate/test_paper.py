@@ -7,6 +7,7 @@ adds a second, fresh quick run without figures and without the cache.
 
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import json
@@ -15,6 +16,9 @@ import math
 import pytest
 
 from evaluate import paper
+from evaluate.paper import learned
+from evaluate.paper.tables import json_safe
+from quad_env.atomic import write_json
 
 CLAIMS = ("nominal_within_3x", "logmap_unstable_J", "logmap_m_altitude", "ours_mJ_best",
           "m_hat_converges")
@@ -160,9 +164,9 @@ def test_interrupt_leaves_no_partial_file_and_resumes(tmp_path, monkeypatch):
         calls.append(spec.name)
         return real(spec, seed)
 
-    monkeypatch.setattr(paper, "execute", interrupted)
-    args = paper.argparse.Namespace(out=str(tmp_path), seed=0, quick=True, no_cache=False,
-                                    no_figures=True, no_learned=True)
+    monkeypatch.setattr(paper.run, "execute", interrupted)  # what fly_all calls
+    args = argparse.Namespace(out=str(tmp_path), seed=0, quick=True, no_cache=False,
+                              no_figures=True, no_learned=True)
     assert paper.main_from_args(args) == 130
     files = sorted(p.name for p in tmp_path.rglob("*") if p.is_file())
     assert len(files) == 2 and all(f.endswith(".npz") for f in files)  # two finished runs
@@ -222,17 +226,17 @@ def test_a_failing_learned_policy_is_reported_not_fatal(monkeypatch, tmp_path):
 
 
 def test_learned_cache_rows_round_trip_non_finite_numbers(tmp_path):
-    row = {k: 0.0 for k in paper._LEARNED_KEYS}
+    row = {k: 0.0 for k in learned._LEARNED_KEYS}
     row.update(policy="ppo", track="helix", condition="nominal", crash_rate=1.0,
                mse=math.nan, final_error=math.inf)
     path = tmp_path / "learned-x.json"
-    paper.write_json(path, paper._json_safe(row))
-    back = paper._learned_cache_load(path)
+    write_json(path, json_safe(row))
+    back = learned._learned_cache_load(path)
     assert math.isnan(back["mse"]) and back["final_error"] == math.inf
     path.write_text('{"policy": "ppo"}')  # incomplete: flown again
-    assert paper._learned_cache_load(path) is None
+    assert learned._learned_cache_load(path) is None
     path.write_text("{not json")
-    assert paper._learned_cache_load(path) is None
+    assert learned._learned_cache_load(path) is None
 
 
 def test_learned_section_runs_without_torch(monkeypatch, tmp_path):
@@ -271,7 +275,7 @@ def test_command_line_has_the_paper_subcommand(capsys):
 def test_figures_have_unique_panel_letters_and_mark_the_jumps(quick, monkeypatch):
     """Every panel of Figs. 2-5 opens its title with its own letter, (a), (b), ... in order,
     and the time panels of Figs. 4 and 5 mark the inertia (10 s) and mass (20 s) jumps."""
-    from evaluate import figures
+    from evaluate.paper import figures
 
     out, _ = quick
     drawn = {}
@@ -306,7 +310,7 @@ def test_paper_prints_at_once_and_at_least_every_10_s(quick):
     from pathlib import Path
 
     out, _ = quick
-    root = Path(paper.__file__).resolve().parents[1]
+    root = Path(paper.__file__).resolve().parents[2]
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(root), PYTHONUNBUFFERED="1")
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-m", "evaluate", "paper", "--quick",

@@ -1,6 +1,6 @@
 """Figures of ``python -m evaluate paper``: the counterparts of the paper's Figs. 2-5.
 
-Every function takes the decimated time series that ``evaluate.paper`` keeps (dicts of numpy
+Every function takes the decimated time series that ``evaluate.paper.run`` keeps (dicts of numpy
 arrays: ``t``, ``position``, ``ref_position``, ``velocity``, ``rotation`` (T, 9 row-major),
 ``r_err``, ``m_hat``, ``true_mass``, ``J_err``, ``thrust_cmd``, ``torque_cmd``,
 ``applied_wrench``, ``rotor_rpm``, ``attitude_mode``; NaN after a divergence) and writes one PNG
@@ -11,13 +11,16 @@ display). Plots show North ``x``, East ``y`` and the altitude ``h = -z`` (NED).
 from __future__ import annotations
 
 import math
+import time
+from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from quad_env.atomic import save_figure
 
 __all__ = ["jl_inv_bounds", "fig2", "fig3", "fig4", "fig5", "ROW_STYLE", "PAPER_JUMPS",
-           "panel_letters"]
+           "panel_letters", "draw_paper_figures"]
 
 DPI = 110
 
@@ -186,10 +189,7 @@ def fig3(s: dict, path, flip_start: float = 15.0, flip_end: float = 15.5) -> str
     ax.grid(alpha=0.3)
     # (b) position
     ax = fig.add_subplot(gs[0, 1])
-    for j, (lab, col) in enumerate(zip(("x", "y", "altitude -z"), ("C0", "C1", "C2"))):
-        sgn = -1.0 if j == 2 else 1.0
-        ax.plot(t, sgn * p[:, j], color=col, label=lab)
-        ax.plot(t, sgn * s["ref_position"][:, j], color=col, ls="--", lw=0.8)
+    _position_panel(ax, t, p, s["ref_position"])
     ax.axvspan(flip_start, flip_end, color="0.85")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("m")
@@ -252,7 +252,7 @@ def fig4(series: dict, summaries: dict, path, max_thrust: float = 1.3072,
     fig = _figure(16, 13)
     gs = fig.add_gridspec(3, 3, height_ratios=[1.15, 1, 1])
     ref = next(iter(series.values()))
-    tr, pr = ref["t"], ref["ref_position"]
+    pr = ref["ref_position"]
     # (a) 3-D, stable runs
     ax = fig.add_subplot(gs[0, 0], projection="3d")
     ax.plot(pr[:, 0], pr[:, 1], -pr[:, 2], "k--", lw=1.0, label="reference")
@@ -287,92 +287,77 @@ def fig4(series: dict, summaries: dict, path, max_thrust: float = 1.3072,
     ax.set_title("(b) X-Z paths under nominal and uncertain conditions (clipped)")
     ax.legend(fontsize=7, ncol=2, loc="upper right")
     ax.grid(alpha=0.3)
-    # (c) m_hat and |J - J_hat|_2
-    adaptive = [k for k in ROW_STYLE if k[0] in ("adaptive", "lee-adaptive")]
+    # (c) m_hat and (d) |J - J_hat|_2
     ax = fig.add_subplot(gs[1, 0])
-    for key in adaptive:
-        lab, col, ls = ROW_STYLE[key]
-        ax.plot(series[key]["t"], series[key]["m_hat"], color=col, ls=ls, label=lab)
+    _rows_over_time(ax, series, [k for k in ROW_STYLE if k[0] in ("adaptive", "lee-adaptive")],
+                    lambda s: s["m_hat"], log=False, lw=None)
     mJ = series[("adaptive", "mJ")]
     ax.plot(mJ["t"], mJ["true_mass"], "k--", lw=0.8, label="true mass (m, J runs)")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("kg")
-    ax.set_title(r"(c) mass estimate $\hat m$")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _time_panel(ax, "kg", r"(c) mass estimate $\hat m$", jumps)
     ax = fig.add_subplot(gs[1, 1])
-    for key in ROW_STYLE:
-        lab, col, ls = ROW_STYLE[key]
-        if key[1] == "none":
-            continue
-        ax.semilogy(series[key]["t"], np.maximum(series[key]["J_err"], 1e-9), color=col, ls=ls,
-                    label=lab)
-    ax.set_xlabel("t (s)")
+    _rows_over_time(ax, series, [k for k in ROW_STYLE if k[1] != "none"],
+                    lambda s: np.maximum(s["J_err"], 1e-9), lw=None)
     ax.set_ylim(1e-6, 1e-1)
-    ax.set_ylabel(r"kg m$^2$")
-    ax.set_title(r"(d) inertia estimation error $\|J - \hat J\|_2$")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3, which="both")
-    # position error norm
+    _time_panel(ax, r"kg m$^2$", r"(d) inertia estimation error $\|J - \hat J\|_2$", jumps,
+                log=True)
+    # (e) position error norm
     ax = fig.add_subplot(gs[1, 2])
-    for key, (lab, col, ls) in ROW_STYLE.items():
-        s = series[key]
-        e = np.linalg.norm(s["position"] - s["ref_position"], axis=1)
-        ax.semilogy(s["t"], np.maximum(e, 1e-6), color=col, ls=ls, lw=1.0, label=lab)
+    _rows_over_time(ax, series, list(ROW_STYLE), lambda s: np.maximum(
+        np.linalg.norm(s["position"] - s["ref_position"], axis=1), 1e-6))
     ax.set_ylim(1e-4, 2e2)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m")
-    ax.set_title(r"(e) position error $\|p - p_{ref}\|_2$")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=7, ncol=2)
-    ax.grid(alpha=0.3, which="both")
-    # (d) attitude error and inputs
+    _time_panel(ax, "m", r"(e) position error $\|p - p_{ref}\|_2$", jumps, ncol=2, log=True)
+    # (f) attitude error and (g, h) inputs
     show = [("adaptive", "none"), ("adaptive", "mJ"), ("lee-adaptive", "mJ"), ("logmap", "m"),
             ("logmap", "J")]
     ax = fig.add_subplot(gs[2, 0])
-    for key in show:
-        lab, col, ls = ROW_STYLE[key]
-        ax.semilogy(series[key]["t"], np.maximum(np.linalg.norm(series[key]["r_err"], axis=1),
-                                                 1e-6), color=col, ls=ls, lw=1.0, label=lab)
+    _rows_over_time(ax, series, show,
+                    lambda s: np.maximum(np.linalg.norm(s["r_err"], axis=1), 1e-6))
     ax.set_ylim(1e-5, 5)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("rad")
-    ax.set_title(r"(f) attitude error $\|\tilde r\|_2$")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3, which="both")
+    _time_panel(ax, "rad", r"(f) attitude error $\|\tilde r\|_2$", jumps, log=True)
     ax = fig.add_subplot(gs[2, 1])
-    for key in show:
-        lab, col, ls = ROW_STYLE[key]
-        ax.plot(series[key]["t"], series[key]["thrust_cmd"], color=col, ls=ls, lw=1.0,
-                label=lab)
+    _rows_over_time(ax, series, show, lambda s: s["thrust_cmd"], log=False)
     ax.axhline(max_thrust, color="k", ls=":", lw=0.8)
     ax.set_ylim(0.0, 1.6 * max_thrust)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("N")
-    ax.set_title("(g) thrust f (commanded; dotted: rotors' maximum)")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3)
+    _time_panel(ax, "N", "(g) thrust f (commanded; dotted: rotors' maximum)", jumps)
     ax = fig.add_subplot(gs[2, 2])
-    for key in show:
-        lab, col, ls = ROW_STYLE[key]
-        tau = np.linalg.norm(series[key]["torque_cmd"], axis=1)
-        ax.semilogy(series[key]["t"], np.maximum(tau, 1e-9), color=col, ls=ls, lw=1.0,
-                    label=lab)
+    _rows_over_time(ax, series, show,
+                    lambda s: np.maximum(np.linalg.norm(s["torque_cmd"], axis=1), 1e-9))
     ax.set_ylim(1e-7, 1.0)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("N m")
-    ax.set_title(r"(h) torque $\|\tau\|_2$ (commanded)")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=7)
-    ax.grid(alpha=0.3, which="both")
+    _time_panel(ax, "N m", r"(h) torque $\|\tau\|_2$ (commanded)", jumps, log=True)
     fig.suptitle("Fig. 4: elliptical helix; dotted lines: the inertia jump at 10 s and the mass "
                  "jump at 20 s (in the J / m runs)")
     save_figure(fig, path)
     return str(path)
+
+
+def _rows_over_time(ax, series: dict, keys, quantity, *, log: bool = True,
+                    lw: float | None = 1.0) -> None:
+    """``quantity(series[key])`` over time for each Table 2 row ``key`` in its ``ROW_STYLE``."""
+    plot = ax.semilogy if log else ax.plot
+    for key in keys:
+        lab, col, ls = ROW_STYLE[key]
+        plot(series[key]["t"], quantity(series[key]), color=col, ls=ls, label=lab,
+             **({} if lw is None else {"lw": lw}))
+
+
+def _time_panel(ax, ylabel: str, title: str, jumps, *, fontsize: float = 7, ncol: int = 1,
+                log: bool = False) -> None:
+    """The labels, title, jump marks, legend and grid of a panel over time (``log``: a grid on
+    the minor ticks of a log axis too)."""
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    _mark_jumps(ax, jumps)
+    ax.legend(fontsize=fontsize, ncol=ncol)
+    ax.grid(alpha=0.3, which="both" if log else "major")
+
+
+def _position_panel(ax, t, p, pr) -> None:
+    """Position ``p`` (x, y and the altitude -z) over time, the reference ``pr`` dashed."""
+    for j, (lab, col) in enumerate(zip(("x", "y", "altitude -z"), ("C0", "C1", "C2"))):
+        sgn = -1.0 if j == 2 else 1.0
+        ax.plot(t, sgn * p[:, j], color=col, label=lab)
+        ax.plot(t, sgn * pr[:, j], color=col, ls="--", lw=0.8)
 
 
 # ------------------------------------------------------------------------------------------
@@ -405,66 +390,68 @@ def fig5(s: dict, others: dict, path, rpm_limits=(372.0, 2631.0), jumps=PAPER_JU
     ax.set_title("(a) 3-D path coloured by speed (ours)")
     # (b) position
     ax = fig.add_subplot(gs[0, 1])
-    for j, (lab, col) in enumerate(zip(("x", "y", "altitude -z"), ("C0", "C1", "C2"))):
-        sgn = -1.0 if j == 2 else 1.0
-        ax.plot(t, sgn * p[:, j], color=col, label=lab)
-        ax.plot(t, sgn * pr[:, j], color=col, ls="--", lw=0.8)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m")
-    ax.set_title("(b) position p (dashed: reference)")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    _position_panel(ax, t, p, pr)
+    _time_panel(ax, "m", "(b) position p (dashed: reference)", jumps, fontsize=8)
     # (c) velocity
     ax = fig.add_subplot(gs[0, 2])
     for j, col in enumerate(("C0", "C1", "C2")):
         ax.plot(t, v[:, j], color=col, lw=1.0, label=f"$v_{'xyz'[j]}$")
     ax.plot(t, speed, color="k", lw=1.2, label="|v|")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m/s")
-    ax.set_title(f"(c) velocity v (max |v| = {np.nanmax(speed):.2f} m/s)")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=8, ncol=2)
-    ax.grid(alpha=0.3)
+    _time_panel(ax, "m/s", f"(c) velocity v (max |v| = {np.nanmax(speed):.2f} m/s)", jumps,
+                fontsize=8, ncol=2)
     # (d) Euler angles
     ax = fig.add_subplot(gs[1, 0])
     e = _euler_deg(s["rotation"])
     for j, (lab, col) in enumerate(zip((r"$\phi$", r"$\theta$", r"$\psi$"), ("C0", "C1", "C2"))):
         ax.plot(t, e[:, j], color=col, lw=1.0, label=lab)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("deg")
-    ax.set_title(f"(d) Euler angles (max |roll| = {np.nanmax(np.abs(e[:, 0])):.1f} deg)")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    _time_panel(ax, "deg", f"(d) Euler angles (max |roll| = {np.nanmax(np.abs(e[:, 0])):.1f} deg)",
+                jumps, fontsize=8)
     # (e) rotor speeds (index j = PX4 motor j + 1, quad_env.params.quad_x_geometry)
     ax = fig.add_subplot(gs[1, 1])
     for j, where in enumerate(("FR", "RL", "FL", "RR")):
         ax.plot(t, s["rotor_rpm"][:, j], lw=0.7, label=f"motor {j + 1} ({where})")
     for lim in rpm_limits:
         ax.axhline(lim * 60.0 / (2.0 * math.pi), color="k", ls=":", lw=0.8)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("rpm")
-    ax.set_title("(e) motor speeds (dotted: rotor limits)")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=8, ncol=2)
-    ax.grid(alpha=0.3)
-    # position error of every controller
+    _time_panel(ax, "rpm", "(e) motor speeds (dotted: rotor limits)", jumps, fontsize=8, ncol=2)
+    # (f) position error of every controller
     ax = fig.add_subplot(gs[1, 2])
     for c, ser in others.items():
         lab, col = CTRL_STYLE[c]
         err = np.linalg.norm(ser["position"] - ser["ref_position"], axis=1)
         ax.semilogy(ser["t"], np.maximum(err, 1e-6), color=col, lw=1.0, label=lab)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("m")
-    ax.set_title(r"(f) position error $\|p - p_{ref}\|_2$, every controller")
-    _mark_jumps(ax, jumps)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, which="both")
+    _time_panel(ax, "m", r"(f) position error $\|p - p_{ref}\|_2$, every controller", jumps,
+                fontsize=8, log=True)
     fig.suptitle("Fig. 5: figure-8 with the inertia jump at 10 s and the mass jump at 20 s "
                  "(dotted lines), the paper's IMU and a 20 ms motor lag")
     save_figure(fig, path)
     return str(path)
+
+
+def draw_paper_figures(fig2_data: dict, series: dict, summaries: dict, out: Path,
+                       log: Callable[[str], None], stage: Callable[[str], None]) -> list[str]:
+    """Figs. 2-5 of ``python -m evaluate paper`` from its runs' series and summaries (by run
+    name) into ``out``; returns the file names."""
+    from quad_env import scenarios
+    from evaluate.paper.plan import CONTROLLERS, EXT_SUFFIX, PAPER_ROWS
+
+    t_fig = time.perf_counter()
+    plant = scenarios.get("helix-nominal").base_params
+    log("[paper] figures ...")
+    stage("drawing the figures")
+    files = [fig2(fig2_data, out / "fig2_jl_inv_bounds.png"),
+             fig3(series["flip/adaptive/none"], out / "fig3_flip.png"),
+             fig4({(c, u): series[f"helix/{c}/{u}"] for c, u in PAPER_ROWS},
+                  {(c, u): summaries[f"helix/{c}/{u}"] for c, u in PAPER_ROWS},
+                  out / "fig4_helix.png", max_thrust=plant.max_thrust),
+             # the figure-8 under the paper's conditions with the extension: with the paper's
+             # law and the one configuration every controller diverges there (Table 2's
+             # figure-8 rows)
+             fig5(series["figure8/adaptive/uncertain" + EXT_SUFFIX],
+                  {c: series[f"figure8/{c}/uncertain{EXT_SUFFIX}"] for c in CONTROLLERS},
+                  out / "fig5_figure8.png",
+                  rpm_limits=(plant.rotor_speed_min, plant.rotor_speed_max))]
+    log(f"[paper] figures done in {time.perf_counter() - t_fig:.1f} s")
+    return [Path(f).name for f in files]
 
 
 def panel_letters(fig) -> list[str]:
