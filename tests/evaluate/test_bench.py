@@ -59,7 +59,7 @@ def test_quick_bench_writes_scaling_plot(quick_run):
 
 
 def test_peers_flag_skips_cleanly_without_peers(capsys):
-    from evaluate import bench_peers
+    from evaluate.bench import peers as bench_peers
 
     avail = bench_peers.availability()
     if all(avail[k]["available"] for k in bench_peers.PEERS):

@@ -1,4 +1,4 @@
-"""Peer simulators on the same workloads as ``evaluate.bench``, measured alternately with ours.
+"""Peer simulators on the same workloads as ``evaluate.bench``'s, measured alternately with ours.
 
 ``python -m evaluate bench [which] --peers`` runs, after our own sections, each pair below:
 a warm-up call of both, then ``repeats`` rounds of (ours, peer), each timed for ``min_time``
@@ -36,7 +36,10 @@ from copy import deepcopy
 
 import numpy as np
 
-from evaluate import bench as B
+from evaluate.bench.measure import CTRL_DT, CpuMeter, fmt, settings, stats, timed
+from evaluate.bench.workloads import (Workload, cycling, loop_single_workload,
+                                      loop_vector_workload, plant_workload, policy_workload,
+                                      random_actions, single_env_workload, vector_env_workload)
 
 REQUIREMENTS = "benchmarks/requirements-peers.txt"
 
@@ -105,7 +108,7 @@ def _rotorpy_traj():
                               freq=np.array([0.1, 0.1, 0.0]))
 
 
-def rotorpy_plant_workload(dt: float = B.CTRL_DT) -> B.Workload:
+def rotorpy_plant_workload(dt: float = CTRL_DT) -> Workload:
     from rotorpy.vehicles.multirotor import Multirotor
 
     p = _rotorpy_params()
@@ -121,10 +124,10 @@ def rotorpy_plant_workload(dt: float = B.CTRL_DT) -> B.Workload:
         holder["s"] = s
         return 20
 
-    return B.Workload(run, 1, dt)
+    return Workload(run, 1, dt)
 
 
-def rotorpy_controller_workload() -> B.Workload:
+def rotorpy_controller_workload() -> Workload:
     from rotorpy.controllers.quadrotor_control import SE3Control
 
     p = _rotorpy_params()
@@ -138,10 +141,10 @@ def rotorpy_controller_workload() -> B.Workload:
             ctl.update(1.0, s, flat)
         return 100
 
-    return B.Workload(run, 1, B.CTRL_DT)
+    return Workload(run, 1, CTRL_DT)
 
 
-def rotorpy_loop_workload(dt: float = B.CTRL_DT, episode: float = 20.0) -> B.Workload:
+def rotorpy_loop_workload(dt: float = CTRL_DT, episode: float = 20.0) -> Workload:
     """RotorPy's own loop (``rotorpy.simulate`` without sensors/estimator): reference, SE3
     controller, ``Multirotor.step``; restarts after ``episode`` seconds."""
     from rotorpy.controllers.quadrotor_control import SE3Control
@@ -166,7 +169,7 @@ def rotorpy_loop_workload(dt: float = B.CTRL_DT, episode: float = 20.0) -> B.Wor
         holder.update(s=s, t=t)
         return 20
 
-    return B.Workload(run, 1, dt)
+    return Workload(run, 1, dt)
 
 
 def _rotorpy_batched(n: int):
@@ -194,8 +197,8 @@ def _all_idxs(n: int):
     return torch.arange(n)
 
 
-def rotorpy_batched_loop_workload(n: int, dt: float = B.CTRL_DT,
-                                  episode: float = 20.0) -> B.Workload:
+def rotorpy_batched_loop_workload(n: int, dt: float = CTRL_DT,
+                                  episode: float = 20.0) -> Workload:
     """``BatchedMultirotor`` (RK4, one step per period) + ``BatchedSE3Control`` +
     ``BatchedThreeDCircularTraj`` for n vehicles."""
     from rotorpy.controllers.quadrotor_control import BatchedSE3Control
@@ -221,10 +224,10 @@ def rotorpy_batched_loop_workload(n: int, dt: float = B.CTRL_DT,
         holder.update(s=s, t=t)
         return steps * n
 
-    return B.Workload(run, n, dt)
+    return Workload(run, n, dt)
 
 
-def rotorpy_batched_controller_workload(n: int) -> B.Workload:
+def rotorpy_batched_controller_workload(n: int) -> Workload:
     from rotorpy.controllers.quadrotor_control import BatchedSE3Control
     from rotorpy.trajectories.circular_traj import BatchedThreeDCircularTraj
 
@@ -241,10 +244,10 @@ def rotorpy_batched_controller_workload(n: int) -> B.Workload:
             ctl.update(1.0, x0, flat, idxs)
         return calls * n
 
-    return B.Workload(run, n, B.CTRL_DT)
+    return Workload(run, n, CTRL_DT)
 
 
-def rotorpy_env_workload(n: int, sim_rate: float = 1.0 / B.CTRL_DT) -> B.Workload:
+def rotorpy_env_workload(n: int, sim_rate: float = 1.0 / CTRL_DT) -> Workload:
     """RotorPy's batched Gymnasium/SB3 ``QuadrotorEnv`` (torch), ``cmd_ctbm`` (collective thrust
     and body moments, as our ``thrust_torque``), random actions, its own autoreset."""
     import torch
@@ -260,19 +263,8 @@ def rotorpy_env_workload(n: int, sim_rate: float = 1.0 / B.CTRL_DT) -> B.Workloa
                        max_time=20, sim_rate=int(sim_rate))
     env.seed(0)
     env.reset()
-    acts = B._random_actions(n)
-    holder = {"i": 0}
-    steps = max(1, 200 // n)
-
-    def run():
-        i = holder["i"]
-        for _ in range(steps):
-            env.step(acts[i])
-            i = (i + 1) % len(acts)
-        holder["i"] = i
-        return steps * n
-
-    return B.Workload(run, n, 1.0 / sim_rate, env.close)
+    return Workload(cycling(env.step, random_actions(n), max(1, 200 // n), n), n, 1.0 / sim_rate,
+                    env.close)
 
 
 class _quiet_stdout:
@@ -298,7 +290,7 @@ class _quiet_stdout:
 
 
 # ---- PyFlyt ----------------------------------------------------------------------------------
-def pyflyt_env_workload(agent_hz: int = 120) -> B.Workload:
+def pyflyt_env_workload(agent_hz: int = 120) -> Workload:
     """``gym.make("PyFlyt/QuadX-Hover-v4", agent_hz=120)``, random actions in its box, resets."""
     import gymnasium as gym
     import PyFlyt.gym_envs  # noqa: F401
@@ -324,34 +316,34 @@ def pyflyt_env_workload(agent_hz: int = 120) -> B.Workload:
         holder["i"] = i
         return 50
 
-    return B.Workload(run, 1, 1.0 / agent_hz, env.close)
+    return Workload(run, 1, 1.0 / agent_hz, env.close)
 
 
 # ---- pairs -----------------------------------------------------------------------------------
-def measure_pair(name: str, peer: str, ours: B.Workload, theirs: B.Workload, *, unit: str,
+def measure_pair(name: str, peer: str, ours: Workload, theirs: Workload, *, unit: str,
                  quick: bool, n: int, plot: str | None = None, target_ratio: float | None = None,
                  note: str = "") -> dict:
     """Alternate ours and the peer ``repeats`` times (after one warm-up call of each) and
     return both rates and the ratio per round."""
-    st = B._settings(quick)
+    st = settings(quick)
     repeats = max(3, st["repeats"])
     min_time = st["min_time"] if quick else max(st["min_time"], 0.5)
-    meter = B.CpuMeter()
+    meter = CpuMeter()
     ours.run()
     theirs.run()
     a, b, ratio = [], [], []
     print(f"[peers] {name}: ours vs {peer}", flush=True)
     for k in range(repeats):
-        ra = B._timed(ours.run, min_time)
-        rb = B._timed(theirs.run, min_time)
+        ra = timed(ours.run, min_time)
+        rb = timed(theirs.run, min_time)
         a.append(ra)
         b.append(rb)
         ratio.append(ra / rb)
-        print(f"[peers]   round {k + 1}: ours {B._fmt(ra)}  {peer} {B._fmt(rb)}  {unit}  "
+        print(f"[peers]   round {k + 1}: ours {fmt(ra)}  {peer} {fmt(rb)}  {unit}  "
               f"ratio {ratio[-1]:.1f}x", flush=True)
     ours.close()
     theirs.close()
-    sa, sb, sr = B._stats(a), B._stats(b), B._stats(ratio)
+    sa, sb, sr = stats(a), stats(b), stats(ratio)
     row = {"name": name, "peer": peer, "n": n, "unit": unit, "note": note,
            "ours_median": sa["median"], "ours_min": sa["min"], "ours_max": sa["max"],
            "peer_median": sb["median"], "peer_min": sb["min"], "peer_max": sb["max"],
@@ -361,8 +353,8 @@ def measure_pair(name: str, peer: str, ours: B.Workload, theirs: B.Workload, *, 
            "ours_sim_s_per_s": sa["median"] * ours.dt, "peer_sim_s_per_s": sb["median"] * theirs.dt,
            "foreign_cores": meter.foreign_cores()}
     print(f"[peers]   median ratio {sr['median']:.1f}x (min {sr['min']:.1f}, max {sr['max']:.1f}); "
-          f"simulated s per wall s: ours {B._fmt(row['ours_sim_s_per_s'])}, {peer} "
-          f"{B._fmt(row['peer_sim_s_per_s'])}", flush=True)
+          f"simulated s per wall s: ours {fmt(row['ours_sim_s_per_s'])}, {peer} "
+          f"{fmt(row['peer_sim_s_per_s'])}", flush=True)
     return row
 
 
@@ -373,49 +365,49 @@ def _pairs(section: str, quick: bool) -> list[tuple[str, dict]]:
     if section == "plant":
         out.append(("rotorpy", dict(
             name="plant N=1 (200 Hz step)", peer="RotorPy Multirotor.step",
-            ours=lambda: B.plant_workload(1), theirs=rotorpy_plant_workload,
+            ours=lambda: plant_workload(1), theirs=rotorpy_plant_workload,
             unit="steps/s", n=1,
             note="ours: 5 RK4 substeps (1 kHz); RotorPy: scipy solve_ivp RK45 over 5 ms")))
     elif section == "policy":
         out.append(("rotorpy", dict(
             name="controller N=1", peer="RotorPy SE3Control.update",
-            ours=lambda: B.policy_workload("adaptive", 1), theirs=rotorpy_controller_workload,
+            ours=lambda: policy_workload("adaptive", 1), theirs=rotorpy_controller_workload,
             unit="calls/s", n=1, note="ours: adaptive predict (obs -> normalized action)")))
         big = 1024 if quick else 4096
         out.append(("rotorpy-batched", dict(
             name=f"controller N={big}", peer="RotorPy BatchedSE3Control.update",
-            ours=lambda: B.policy_workload("adaptive", big),
+            ours=lambda: policy_workload("adaptive", big),
             theirs=lambda: rotorpy_batched_controller_workload(big),
             unit="vehicle-evals/s", n=big, note="RotorPy: torch, CPU")))
     elif section == "env":
         out.append(("rotorpy-env", dict(
             name="single env, random actions", peer="RotorPy QuadrotorEnv N=1",
-            ours=lambda: B.single_env_workload(), theirs=lambda: rotorpy_env_workload(1),
+            ours=lambda: single_env_workload(), theirs=lambda: rotorpy_env_workload(1),
             unit="env-steps/s", n=1, plot="RotorPy QuadrotorEnv (torch)",
             note="ours: gym.make Helix-v0, 200 Hz / 1 kHz; RotorPy: 200 Hz, one RK4 step per step")))
         out.append(("pyflyt", dict(
             name="single env, random actions", peer="PyFlyt QuadX-Hover-v4",
-            ours=lambda: B.single_env_workload(), theirs=pyflyt_env_workload,
+            ours=lambda: single_env_workload(), theirs=pyflyt_env_workload,
             unit="env-steps/s", n=1, plot="PyFlyt QuadX-Hover (PyBullet)",
             note="PyFlyt: agent 120 Hz (its maximum), physics 240 Hz (fixed)")))
         for n in batch_sizes:
             out.append(("rotorpy-env", dict(
                 name=f"vector env N={n}, random actions", peer=f"RotorPy QuadrotorEnv N={n}",
-                ours=lambda n=n: B.vector_env_workload(n, imu=False, randomize=False),
+                ours=lambda n=n: vector_env_workload(n, imu=False, randomize=False),
                 theirs=lambda n=n: rotorpy_env_workload(n),
                 unit="env-steps/s", n=n, plot="RotorPy QuadrotorEnv (torch)",
                 note="ours: gym.make_vec, IMU and randomization off (RotorPy has neither)")))
     elif section == "loop":
         out.append(("rotorpy", dict(
             name="single-env closed loop 200 Hz", peer="RotorPy Multirotor+SE3Control",
-            ours=lambda: B.loop_single_workload(), theirs=rotorpy_loop_workload,
+            ours=lambda: loop_single_workload(), theirs=rotorpy_loop_workload,
             unit="steps/s", n=1, plot="RotorPy Multirotor+SE3Control", target_ratio=30.0,
             note="ours: adaptive predict + gym.make Helix-v0 step; RotorPy: traj.update + "
                  "SE3Control.update + Multirotor.step")))
         for n in batch_sizes:
             out.append(("rotorpy-batched", dict(
                 name=f"batched closed loop N={n}", peer=f"RotorPy batched SE3 loop N={n}",
-                ours=lambda n=n: B.loop_vector_workload(n),
+                ours=lambda n=n: loop_vector_workload(n),
                 theirs=lambda n=n: rotorpy_batched_loop_workload(n),
                 unit="env-steps/s", n=n, plot="RotorPy batched Multirotor+SE3Control (torch)",
                 note="ours: adaptive + gym.make_vec; RotorPy: BatchedMultirotor (RK4, 200 Hz) + "
@@ -470,8 +462,8 @@ def format_pairs(pairs: list[dict]) -> str:
     lines = [f"{'pair':<36} {'peer':<34} {'ours':>12} {'peer':>12} {'ratio':>8}  {'unit':<16} others"]
     for p in pairs:
         fc = p.get("foreign_cores")
-        lines.append(f"{p['name']:<36} {p['peer']:<34} {B._fmt(p['ours_median']):>12} "
-                     f"{B._fmt(p['peer_median']):>12} {p['ratio_median']:>7.1f}x  {p['unit']:<16} "
+        lines.append(f"{p['name']:<36} {p['peer']:<34} {fmt(p['ours_median']):>12} "
+                     f"{fmt(p['peer_median']):>12} {p['ratio_median']:>7.1f}x  {p['unit']:<16} "
                      f"{'' if fc is None else f'{fc:.2f}'}")
     return "\n".join(lines)
 
