@@ -1,4 +1,4 @@
-"""``python -m train sweep`` (train/sweep.py): the sweep file, trial configurations and folders,
+"""``python -m train sweep`` (train/sweep/): the sweep file, trial configurations and folders,
 the summary, and a 2 x 2 sweep on a local Ray that is killed mid-sweep and resumed."""
 
 from __future__ import annotations
@@ -256,7 +256,7 @@ def test_search_and_scheduler_go_to_optuna_and_asha():
     from ray.tune.schedulers import ASHAScheduler
     from ray.tune.search.optuna import OptunaSearch
 
-    from train.sweep import _search_space, _tune_config
+    from train.sweep.tune import _search_space, _tune_config
 
     spec = load_spec({"base": {"timesteps": 8192}, "num_samples": 6, "search_alg": "optuna",
                       "search": {"hp.learning_rate": {"loguniform": [1e-4, 3e-3]}, "seed": {"randint": [0, 9]}},
@@ -361,7 +361,7 @@ def test_shipped_sweep_reproduces_the_shipped_models_commands(name, params, monk
 
     import train.run
     from train.__main__ import main
-    from train.sweep import _config_differences
+    from train.sweep.trial import _config_differences
 
     meta = json.loads((ROOT / "policies" / "pretrained" / f"{name}.json").read_text())
     argv = shlex.split(meta["command"])[3:]  # after "python -m train"
