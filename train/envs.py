@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 
 __all__ = ["make_gym_vec", "make_sb3_vec", "to_sb3", "make_single", "register_envs"]

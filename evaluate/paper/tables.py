@@ -317,13 +317,13 @@ def _md_flip(flip: dict) -> list[str]:
 
 def _md_fig2(fig2: dict) -> list[str]:
     """Fig. 2's bounds."""
-    return _section(
-        "Fig. 2: bounds of |J_l(r)^-T|_F over |r| < pi",
+    bounds = (
         f"Numerically over {fig2['samples']} samples of S: rho_m = {fig2['rho_m']:.6f} "
         f"(at r -> 0; sqrt(3) = {math.sqrt(3):.6f}), rho_M = {fig2['rho_M']:.6f} (as |r| -> "
         f"pi; sqrt(1 + pi^2/2) = {math.sqrt(1 + math.pi ** 2 / 2):.6f}); the norm depends on "
         f"|r| only (max spread over axes {fig2['axis_spread']:.1e}). Both bounds are "
         "positive, as the paper's Theorem 2 needs.")
+    return _section("Fig. 2: bounds of |J_l(r)^-T|_F over |r| < pi", bounds)
 
 
 def _md_provenance(meta: dict) -> list[str]:
