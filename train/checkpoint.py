@@ -38,6 +38,8 @@ from typing import Any
 
 import numpy as np
 
+from quad_env.atomic import json_default, write_json
+
 __all__ = ["save_checkpoint", "latest_checkpoint", "find_checkpoint", "verify_folder",
            "write_manifest", "write_json_atomic", "save_model_dir", "MANIFEST",
            "vecnormalize_state", "restore_vecnormalize"]
@@ -47,34 +49,16 @@ MANIFEST = "manifest.json"
 
 
 def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2, sort_keys=True, default=_default)
-            fh.write("\n")
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """``quad_env.atomic.write_json`` with this package's lenient encoder (``_default``: a
+    config may hold a callable or another object, written as its name or ``repr``)."""
+    return write_json(path, data, default=_default)
 
 
 def _default(o):
-    import numpy as np
-
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    if callable(o):
-        return getattr(o, "__qualname__", repr(o))
-    return repr(o)
+    try:
+        return json_default(o)  # numpy, paths
+    except TypeError:
+        return getattr(o, "__qualname__", repr(o)) if callable(o) else repr(o)
 
 
 def vecnormalize_state(vn) -> dict:
