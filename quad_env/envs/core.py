@@ -21,6 +21,7 @@ from quad_env import wind as wind_mod
 from quad_env.dynamics import pack_params
 from quad_env.envs import task as T
 from quad_env import airframe
+from quad_env.envs.options import EnvOptions
 from quad_env import records as rec
 from quad_env.envs.registration import RANDOM_TRACK_SCENARIO, ensure_random_track_scenario
 from quad_env.params import QuadrotorParams
@@ -353,34 +354,26 @@ class EnvConfig:
     ``reward_weights``, ``duration``, ``default_max_episode_steps``, ``obs_low``/``obs_high``.
     """
 
-    def __init__(
-        self,
-        scenario: str | Scenario = "hover",
-        *,
-        trajectory=None,
-        uncertainty: str | None = None,
-        imu=None,
-        estimator: str | None = None,
-        action_type: str = "thrust_torque",
-        randomize=None,
-        motor_lag: float | None = None,
-        ctrl_freq: float = 200.0,
-        sim_freq: float = 1000.0,
-        reward_weights: Mapping[str, float] | None = None,
-        params: QuadrotorParams | None = None,
-        max_position_error: float = 10.0,
-        max_velocity_error: float = 20.0,
-        max_body_rate: float = 35.0,
-        ground_altitude: float | None = 0.0,
-        ctbr_max_rates=(15.0, 15.0, 5.0),
-        ctbr_gains=(20.0, 20.0, 10.0),
-        track_options=None,
-        wind=None,
-        obs_options=None,
-        action_repeat: int = 1,
-        position_exp_scale: float = 0.5,
-    ) -> None:
-        # ---- scenario ----
+    def __init__(self, options: "EnvOptions | str | Scenario" = "hover", /, **kwargs) -> None:
+        """``EnvConfig(EnvOptions(...))``, or the options' fields as keyword arguments
+        (``EnvConfig("helix-nominal", imu=True)``)."""
+        if isinstance(options, EnvOptions):
+            if kwargs:
+                options = dataclasses.replace(options, **kwargs)
+        else:
+            options = EnvOptions.from_kwargs({"scenario": options, **kwargs}, "EnvConfig")
+        self.options = options
+        self._resolve_scenario(options)
+        self._resolve_trajectory(options)
+        self._resolve_sensors(options)
+        self._resolve_timing(options)
+        self._resolve_airframe(options)
+        self._resolve_task(options)
+        self._resolve_learning(options)
+
+    def _resolve_scenario(self, o: EnvOptions) -> None:
+        scenario, uncertainty, motor_lag = o.scenario, o.uncertainty, o.motor_lag
+        params, wind = o.params, o.wind
         if isinstance(scenario, Scenario):
             sc = scenario
         elif isinstance(scenario, str):
@@ -408,7 +401,10 @@ class EnvConfig:
             sc = sc.replace(wind=wind_mod.wind_from_any(wind))
         self.scenario = sc
         self.wind = sc.wind
-        # ---- trajectory ----
+
+    def _resolve_trajectory(self, o: EnvOptions) -> None:
+        sc = self.scenario
+        trajectory, track_options = o.trajectory, o.track_options
         self.track: TrackOptions | None = None
         self.trajectory: trajectories.Trajectory | None = None
         self.start_at_reference = False
@@ -438,7 +434,10 @@ class EnvConfig:
                              "random-track scenario)")
         if self.track is not None and not T.HAVE_RANDOM_TRACKS:
             raise ValueError("random tracks need quad_env.trajectories._random_smooth_row")
-        # ---- sensors ----
+
+    def _resolve_sensors(self, o: EnvOptions) -> None:
+        sc = self.scenario
+        imu, estimator = o.imu, o.estimator
         if imu is None:
             imu = sc.imu
         if imu is True:
@@ -455,7 +454,10 @@ class EnvConfig:
             raise ValueError(f"unknown estimator {estimator!r}; valid: "
                              f"{', '.join(scenarios.ESTIMATORS)}")
         self.estimator = estimator
-        # ---- actions, timing ----
+
+    def _resolve_timing(self, o: EnvOptions) -> None:
+        sc = self.scenario
+        action_type, ctrl_freq, sim_freq = o.action_type, o.ctrl_freq, o.sim_freq
         if action_type not in rec.ACTION_TYPES:
             raise ValueError(f"unknown action_type {action_type!r}; valid: "
                              f"{', '.join(rec.ACTION_TYPES)}")
@@ -473,12 +475,18 @@ class EnvConfig:
         self.substeps = substeps
         self.duration = sc.duration
         self.default_max_episode_steps = max(1, int(round(sc.duration * ctrl_freq)))
-        # ---- airframe ----
+
+    def _resolve_airframe(self, o: EnvOptions) -> None:
+        sc = self.scenario
+        randomize = o.randomize
         self.nominal_params: QuadrotorParams = sc.base_params
         self.randomization = Randomization.from_any(sc.randomize if randomize is None else randomize)
         if self.randomization is not None:
             self.randomization.check_airframe(self.nominal_params)
-        # ---- task ----
+
+    def _resolve_task(self, o: EnvOptions) -> None:
+        reward_weights, max_position_error, max_velocity_error, max_body_rate = o.reward_weights, o.max_position_error, o.max_velocity_error, o.max_body_rate
+        ground_altitude, ctbr_max_rates, ctbr_gains = o.ground_altitude, o.ctbr_max_rates, o.ctbr_gains
         weights = dict(DEFAULT_REWARD_WEIGHTS)
         if reward_weights is not None:
             bad = sorted(set(reward_weights) - set(weights))
@@ -501,7 +509,10 @@ class EnvConfig:
                                     for v in np.broadcast_to(ctbr_max_rates, (3,)))
         self.ctbr_gains = tuple(_num("ctbr_gains", v, positive=True)
                                 for v in np.broadcast_to(ctbr_gains, (3,)))
-        # ---- learning options ----
+
+    def _resolve_learning(self, o: EnvOptions) -> None:
+        obs_options = o.obs_options
+        action_repeat, position_exp_scale = o.action_repeat, o.position_exp_scale
         self.obs_options = ObsOptions.from_any(obs_options)
         if (isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer))
                 or action_repeat < 1):

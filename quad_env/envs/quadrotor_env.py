@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+import inspect
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +13,7 @@ from quad_env.envs import task as T
 
 from quad_env import records as rec
 from quad_env.envs.core import BatchCore, EnvConfig, check_seed, single_info, warn_late_events
+from quad_env.envs.options import EnvOptions, arguments_doc, env_signature
 from quad_env.params import QuadrotorParams
 
 __all__ = ["QuadrotorEnv", "OBS_LAYOUT"]
@@ -122,47 +124,7 @@ _DOC_COMMON = r"""
 
     ## Arguments
 
-    - `scenario`: a name from `quad_env.scenarios.names()` (`"hover"`, `"helix-nominal"`,
-      `"figure8-nominal"`, `"flip"`, `"random-track"`, ...) or a `Scenario`.
-    - `trajectory`: a `Trajectory`, a name of `trajectories.make_trajectory`, or `"random"`
-      (a random smooth track per episode, `track_options`), replacing the scenario's.
-    - `uncertainty`: `"none"`, `"m"`, `"J"`, `"mJ"`: the paper's jumps (inertia to
-      diag(0.0030, 0.0037, 0.0051) at 10 s, mass to 0.093 kg at 20 s), replacing the
-      scenario's events; None keeps them. A change at or after the episode's end (`Hover-v0`
-      lasts 10 s) is never flown: the env warns and names the `max_episode_steps` to pass.
-    - `imu`: True (the paper's IMU, `ImuConfig.paper()`), False, or an `ImuConfig`; None: the
-      scenario's.
-    - `estimator`: `"none"` (true attitude) or `"complementary"` (Mahony filter on the IMU,
-      heading from the true attitude as a compass would give) or `"pose"` (complementary
-      filter on SO(3): gyro integration corrected by the pose sensor's full attitude, with
-      gyro-bias estimation, `quad_env.sensors.pose_cf_update_into`); None: the scenario's.
-    - `action_type`: `"thrust_torque"`, `"motor_speeds"` or `"ctbr"`.
-    - `randomize`: True (the `Randomization()` training ranges), False, a dict of
-      `Randomization` fields or a `Randomization`; None: the scenario's flag.
-    - `motor_lag`: motor time constant (s) of the true airframe; None: the scenario's.
-    - `ctrl_freq`, `sim_freq`: control and physics rates (Hz, `sim_freq` a multiple).
-    - `reward_weights`: dict overriding the default weights.
-    - `params`: the airframe (`QuadrotorParams`), default the scenario's (Parrot Mambo).
-    - `max_position_error`, `max_velocity_error`, `max_body_rate`, `ground_altitude`
-      (None: no ground): the termination region.
-    - `ctbr_max_rates`, `ctbr_gains`: the `"ctbr"` scaling and inner-loop gains.
-    - `track_options`: dict of `TrackOptions` for random tracks.
-    - `wind`: the wind (`quad_env.wind`): a preset name (`"calm"`, `"breeze"`, `"gusty"`,
-      `"storm"`), a `Wind`, a component (`Constant`, `Sinusoid`, `Gust`, `Dryden`), a list of
-      them or a mapping; None: the scenario's (none for the paper's). Wind acts through the
-      airframe's aerodynamic coefficients (`QuadrotorParams.mambo(aero=True)`; the paper's
-      airframe has none, so it feels no wind). `randomize={"wind": (lo, hi)}` draws, per
-      episode, a mean wind speed in that range (m/s) towards a uniform heading, with Dryden
-      turbulence of that `W20`. See `docs/AERODYNAMICS.md`.
-    - `track_options`: dict of `TrackOptions` for random tracks (with `family_weights` also
-      helices and figure-8s of random size, speed and start time).
-    - `obs_options`: dict of `ObsOptions` (`preview_steps`, `preview_dt`, `action_history`,
-      `privileged`), see the observation space.
-    - `action_repeat`: control periods per env step (the action is held; decisions at
-      `ctrl_freq / action_repeat` with the plant and, for `"ctbr"`, the rate loop at
-      `ctrl_freq`). `max_episode_steps` counts env steps: pass the registered length divided
-      by `action_repeat` to keep the scenario's duration (`train.envs` does).
-    - `position_exp_scale`: `s` of the bounded tracking term (m).
+""" + arguments_doc() + """
     - `render_mode`: None or `"rgb_array"`.
 """
 
@@ -185,49 +147,12 @@ class QuadrotorEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200}
 
-    def __init__(
-        self,
-        scenario: str = "hover",
-        *,
-        trajectory=None,
-        uncertainty: str | None = None,
-        imu=None,
-        estimator: str | None = None,
-        action_type: str = "thrust_torque",
-        randomize=None,
-        motor_lag: float | None = None,
-        ctrl_freq: float = 200.0,
-        sim_freq: float = 1000.0,
-        reward_weights: Mapping[str, float] | None = None,
-        params: QuadrotorParams | None = None,
-        max_position_error: float = 10.0,
-        max_velocity_error: float = 20.0,
-        max_body_rate: float = 35.0,
-        ground_altitude: float | None = 0.0,
-        ctbr_max_rates=(15.0, 15.0, 5.0),
-        ctbr_gains=(20.0, 20.0, 10.0),
-        track_options=None,
-        wind=None,
-        obs_options=None,
-        action_repeat: int = 1,
-        position_exp_scale: float = 0.5,
-        render_mode: str | None = None,
-    ) -> None:
+    def __init__(self, scenario="hover", *, render_mode: str | None = None, **options) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of "
                              f"{self.metadata['render_modes']}, got {render_mode!r}")
-        self.config = EnvConfig(
-            scenario, trajectory=trajectory, uncertainty=uncertainty, imu=imu,
-            estimator=estimator, action_type=action_type, randomize=randomize,
-            motor_lag=motor_lag, ctrl_freq=ctrl_freq, sim_freq=sim_freq,
-            reward_weights=reward_weights, params=params,
-            max_position_error=max_position_error, max_velocity_error=max_velocity_error,
-            max_body_rate=max_body_rate, ground_altitude=ground_altitude,
-            ctbr_max_rates=ctbr_max_rates, ctbr_gains=ctbr_gains, track_options=track_options,
-            wind=wind,
-            obs_options=obs_options, action_repeat=action_repeat,
-            position_exp_scale=position_exp_scale,
-        )
+        self.config = EnvConfig(EnvOptions.from_kwargs({"scenario": scenario, **options},
+                                                       "QuadrotorEnv"))
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=int(round(self.config.ctrl_freq)))
         self._core = BatchCore(1, self.config, T.AR_DISABLED, None)
@@ -335,3 +260,8 @@ class QuadrotorEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+QuadrotorEnv.__init__.__signature__ = env_signature(trailing=(
+    inspect.Parameter("render_mode", inspect.Parameter.KEYWORD_ONLY, default=None,
+                      annotation="str | None"),))

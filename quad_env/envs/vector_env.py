@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+import inspect
+from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +13,7 @@ from gymnasium.vector.utils import batch_space
 
 from quad_env.envs import task as T
 from quad_env.envs.core import BatchCore, EnvConfig, check_seed, vector_info, warn_late_events
+from quad_env.envs.options import EnvOptions, env_signature
 from quad_env.envs.quadrotor_env import _DOC_COMMON
 from quad_env.params import QuadrotorParams
 
@@ -73,38 +75,11 @@ class QuadrotorVectorEnv(VectorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 200,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
-    def __init__(
-        self,
-        num_envs: int = 1,
-        scenario: str = "hover",
-        *,
-        max_episode_steps: int | None = None,
-        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        trajectory=None,
-        uncertainty: str | None = None,
-        imu=None,
-        estimator: str | None = None,
-        action_type: str = "thrust_torque",
-        randomize=None,
-        motor_lag: float | None = None,
-        ctrl_freq: float = 200.0,
-        sim_freq: float = 1000.0,
-        reward_weights: Mapping[str, float] | None = None,
-        params: QuadrotorParams | None = None,
-        max_position_error: float = 10.0,
-        max_velocity_error: float = 20.0,
-        max_body_rate: float = 35.0,
-        ground_altitude: float | None = 0.0,
-        ctbr_max_rates=(15.0, 15.0, 5.0),
-        ctbr_gains=(20.0, 20.0, 10.0),
-        track_options=None,
-        wind=None,
-        obs_options=None,
-        action_repeat: int = 1,
-        position_exp_scale: float = 0.5,
-        render_mode: str | None = None,
-        render_indices: Sequence[int] = (0,),
-    ) -> None:
+    def __init__(self, num_envs: int = 1, scenario="hover", *,
+                 max_episode_steps: int | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 render_mode: str | None = None, render_indices: Sequence[int] = (0,),
+                 **options) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         try:
@@ -115,18 +90,8 @@ class QuadrotorVectorEnv(VectorEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of "
                              f"{self.metadata['render_modes']}, got {render_mode!r}")
-        self.config = EnvConfig(
-            scenario, trajectory=trajectory, uncertainty=uncertainty, imu=imu,
-            estimator=estimator, action_type=action_type, randomize=randomize,
-            motor_lag=motor_lag, ctrl_freq=ctrl_freq, sim_freq=sim_freq,
-            reward_weights=reward_weights, params=params,
-            max_position_error=max_position_error, max_velocity_error=max_velocity_error,
-            max_body_rate=max_body_rate, ground_altitude=ground_altitude,
-            ctbr_max_rates=ctbr_max_rates, ctbr_gains=ctbr_gains, track_options=track_options,
-            wind=wind,
-            obs_options=obs_options, action_repeat=action_repeat,
-            position_exp_scale=position_exp_scale,
-        )
+        self.config = EnvConfig(EnvOptions.from_kwargs({"scenario": scenario, **options},
+                                                       "QuadrotorVectorEnv"))
         if max_episode_steps is None:
             max_episode_steps = self.config.default_max_episode_steps
         if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps,
@@ -299,3 +264,15 @@ class QuadrotorVectorEnv(VectorEnv):
         for r in self._renderers.values():
             r.close()
         self._renderers.clear()
+
+
+_KW = inspect.Parameter.KEYWORD_ONLY
+QuadrotorVectorEnv.__init__.__signature__ = env_signature(
+    leading=(inspect.Parameter("num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=1,
+                               annotation="int"),),
+    trailing=(inspect.Parameter("max_episode_steps", _KW, default=None, annotation="int | None"),
+              inspect.Parameter("autoreset_mode", _KW, default=AutoresetMode.NEXT_STEP,
+                                annotation="AutoresetMode | str"),
+              inspect.Parameter("render_mode", _KW, default=None, annotation="str | None"),
+              inspect.Parameter("render_indices", _KW, default=(0,),
+                                annotation="Sequence[int]")))
