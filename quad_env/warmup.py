@@ -35,7 +35,7 @@ def main() -> None:
         for name in _MODULES:
             importlib.import_module(name)
         from quad_env import QuadrotorParams, so3
-        from quad_env.dynamics import Plant
+        from quad_env.plant import Plant
 
         step("SO(3) and plant kernels")
         so3.log(so3.exp(np.array([[0.1, 0.2, 0.3]])))

@@ -29,7 +29,7 @@ def plant_workload(n: int, aero: bool = False, wind=None) -> Workload:
     """``Plant.step_wrench`` at hover thrust; ``aero``: the Mambo's aerodynamic coefficients,
     ``wind``: a wind (``quad_env.wind``; the vehicles restart every call so they stay aloft)."""
     from quad_env import QuadrotorParams
-    from quad_env.dynamics import Plant
+    from quad_env.plant import Plant
 
     params = QuadrotorParams.mambo(aero=aero)
     plant = Plant(params, n)

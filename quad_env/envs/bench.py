@@ -100,7 +100,7 @@ def vector_env_rate(env_id: str = "quad_env/RandomTrack-v0", num_envs: int = 409
 
 def plant_rate(num_envs: int = 4096, steps: int = 200) -> float:
     """Vehicle-steps per second of the bare plant (wrench commands, no env)."""
-    from quad_env.dynamics import Plant
+    from quad_env.plant import Plant
     from quad_env.params import QuadrotorParams
 
     p = QuadrotorParams.mambo()

@@ -48,7 +48,8 @@ from quad_env import threads as _threads
 from quad_env import rng
 from quad_env import wind as W
 from quad_env.airframe import apply_events, events_changing
-from quad_env.dynamics import MODE_ROTOR_SPEEDS, MODE_WRENCH, advance_vehicle
+from quad_env.dynamics import (MODE_ROTOR_SPEEDS, MODE_WRENCH, advance_vehicle,
+                               applied_wrench_into, specific_force_into)
 from quad_env.records import (  # every packed layout, declared once
     PRV_MASS, PRV_INERTIA, PRV_MOTOR_LAG, PRV_TIME_TO_EVENT, PRV_WIND,
     X_POS, X_VEL, X_ROT, X_RATE, X_ROTOR, REF_O_POS, REF_O_VEL, REF_O_ACC, REF_O_MODE, REF_O_RD,
@@ -66,7 +67,7 @@ from quad_env.records import (  # every packed layout, declared once
     CFG_T_YAWRATE, CFG_W, CFG_WIND, CFG_WIND_ON, CF_NPARAM, C_DONE, C_EPISODE, C_KEY, C_STEP, EVD,
     EV_J, EV_KF, EV_KTAU, EV_MASS, EV_RAMP, EV_TAU, EV_TIME, GD, IMU_NPARAM, IMU_NSTATE,
     MAX_EVENTS, N_TERMS, OBS_DIM, O_ACC, O_MODE, O_PERR, O_PREV, O_RATES, O_RD, O_ROT, O_VERR,
-    PARAM_DIM, PRIVILEGED_TIME_CAP, P_A, P_AERO, P_DRAG, P_G, P_J, P_KF, P_KTAU,
+    PARAM_DIM, PRIVILEGED_TIME_CAP, P_AERO, P_G, P_J, P_KF, P_KTAU,
     P_MASS, P_NMAX, P_TAU, STATE_DIM, TRAJ_OUT, TRAJ_PARAMS, U_CMD, U_FE, U_NCMD,
     U_TE, XD, X_ACC, X_AERO, X_BASE, X_BHAT, X_CODE, X_COEF, X_EV, X_GYRO, X_IMU, X_NEV, X_PREV,
     X_PRM, X_RHAT, X_SAT, X_SF, X_STATE, X_WALK, X_WIND, X_WRENCH, YD, Y_AERO, Y_CODE, Y_J, Y_MASS,
@@ -117,9 +118,11 @@ SCRATCH = Record("env_kernel_scratch", [
     Field("raw_obs", OBS_DIM, "the base observation before clipping"),
     Field("preview_reference", TRAJ_OUT, "a second reference sample (preview)"),
     Field("term_sums", N_TERMS, "reward-term sums over held control periods"),
+    Field("zero", 3, "a zero 3-vector (no external force, torque or wind)"),
+    Field("state_rate", STATE_DIM, "a plant-state derivative"),
 ])
-(WK_CMD, WK_FE, WK_TE, WK_SF, WK_NCMD, WK_REF, WK_TMP, WK_M3, WK_RAW, WK_PV,
- WK_SUM) = SCRATCH.offsets()
+(WK_CMD, WK_FE, WK_TE, WK_SF, WK_NCMD, WK_REF, WK_TMP, WK_M3, WK_RAW, WK_PV, WK_SUM, WK_ZERO,
+ WK_DY) = SCRATCH.offsets()
 WK = SCRATCH.size
 
 
@@ -390,11 +393,11 @@ def _reset_vehicle(i, X, C, cfg, wk):
             W.set_random_dryden(x[X_WIND:X_WIND + W.WIND_DIM], speed, heading,
                                 cfg[CFG_R_WIND_ALT])
         W.wind_reset(x[X_WIND:X_WIND + W.WIND_DIM], key, ep)
-    _rest_of_reset(x, cfg)
+    _rest_of_reset(x, cfg, wk)
 
 
 @nb.njit(**_JIT)
-def _rest_of_reset(x, cfg):
+def _rest_of_reset(x, cfg, wk):
     """Rotors at the hover speed of the true airframe, sensor and filter state, previous
     action; the true specific force of that state (for the first IMU sample)."""
     m = x[X_PRM + P_MASS]
@@ -416,19 +419,17 @@ def _rest_of_reset(x, cfg):
     for k in range(4 * int(cfg[CFG_HIST])):
         x[XD + k] = 0.0
     x[X_SAT] = 0.0
-    # applied wrench of the rotor speeds, specific force -(f/m) e3 - diag(c) R^T v / m
-    f = 0.0
-    for j in range(4):
-        n = x[X_ROTOR + j]
-        fj = kf * n * n
-        for k in range(4):
-            x[X_WRENCH + k] += x[X_PRM + P_A + 4 * k + j] * fj
-    f = x[X_WRENCH]
+    # the applied wrench of the rotor speeds and the specific force of this state (the plant's
+    # own functions: zero external force and wind, the rotors at their commanded speed)
+    applied_wrench_into(x[X_STATE:X_STATE + STATE_DIM], x[X_PRM:X_PRM + PARAM_DIM], False,
+                        x[X_WRENCH:X_WRENCH + 4], x[X_WRENCH:X_WRENCH + 4])
+    zero = wk[WK_ZERO:WK_ZERO + 3]
     for k in range(3):
-        bv = (x[X_ROT + k] * x[X_VEL] + x[X_ROT + 3 + k] * x[X_VEL + 1]
-              + x[X_ROT + 6 + k] * x[X_VEL + 2])
-        x[X_SF + k] = -x[X_PRM + P_DRAG + k] * bv / m
-    x[X_SF + 2] -= f / m
+        zero[k] = 0.0
+    specific_force_into(x[X_STATE:X_STATE + STATE_DIM], x[X_PRM:X_PRM + PARAM_DIM],
+                        x[X_ROTOR:X_ROTOR + 4], False, x[X_WRENCH:X_WRENCH + 4], zero, zero,
+                        zero, x[X_PRM + P_AERO] != 0.0, wk[WK_DY:WK_DY + STATE_DIM],
+                        x[X_SF:X_SF + 3])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -745,7 +746,7 @@ def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, w
         if op != OP_REMEASURE:
             _reset_vehicle(i, X, C, cfg, wk)
         else:
-            _rest_of_reset(x, cfg)
+            _rest_of_reset(x, cfg, wk)
         _measure(x, C, i, cfg, wk)
         _observe(i, X, C, cfg, obs, Y, rew, term, trunc, 0, 0.0, wk)
         C[i, C_DONE] = 0
