@@ -497,6 +497,32 @@ ENV_CONFIG = Record("env_config", [
  CFG_T_IMIN, CFG_CODE, CFG_COEF, CFG_NEV, CFG_EV, CFG_PV_K, CFG_PV_DT, CFG_HIST, CFG_PRIV,
  CFG_REPEAT, CFG_EXP_SCALE, CFG_T_FAM, CFG_T_FSPEED, CFG_T_FACC, CFG_T_FSTART, CFG_T_FSCALE) = ENV_CONFIG.offsets()
 
+# codes of the env kernel
+OP_STEP, OP_RESET, OP_OBSERVE, OP_REMEASURE = 0, 1, 2, 3  # what the env kernel does to a vehicle
+AR_NEXT, AR_SAME, AR_DISABLED = 0, 1, 2  # autoreset: next step, same step, none
+ACT_THRUST_TORQUE, ACT_MOTOR_SPEEDS, ACT_CTBR = range(len(ACTION_TYPES))
+
+(TERM_NONE, TERM_NON_FINITE, TERM_CRASH, TERM_BODY_RATE, TERM_OUT_OF_BOUNDS,
+ TERM_INVALID) = range(len(TERMINATION_REASONS))
+
+
+# scratch vector of a thread block (float64, SCRATCH.size per block)
+SCRATCH = Record("env_kernel_scratch", [
+    Field("command", 4), Field("external_force", 3), Field("external_torque", 3),
+    Field("specific_force", 3), Field("rotor_speed_cmd", 4),
+    Field("reference", TRAJ_OUT),
+    Field("tmp", 40, "short-lived values inside one helper"),
+    Field("matrix", 16, "a 3x3 (or 4x4 inverse) work matrix"),
+    Field("raw_obs", OBS_DIM, "the base observation before clipping"),
+    Field("preview_reference", TRAJ_OUT, "a second reference sample (preview)"),
+    Field("term_sums", N_TERMS, "reward-term sums over held control periods"),
+    Field("zero", 3, "a zero 3-vector (no external force, torque or wind)"),
+    Field("state_rate", STATE_DIM, "a plant-state derivative"),
+])
+(WK_CMD, WK_FE, WK_TE, WK_SF, WK_NCMD, WK_REF, WK_TMP, WK_M3, WK_RAW, WK_PV, WK_SUM, WK_ZERO,
+ WK_DY) = SCRATCH.offsets()
+WK = SCRATCH.size
+
 # the plant state's fields inside the vehicle row
 X_POS, X_VEL, X_ROT, X_RATE, X_ROTOR = (X_STATE + o for o in PLANT_STATE.offsets())
 XD = VEHICLE.size  # + 4 H floats of the action-history ring when it is on

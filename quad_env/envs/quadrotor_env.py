@@ -12,7 +12,8 @@ from gymnasium import spaces
 from quad_env.envs import task as T
 
 from quad_env import records as rec
-from quad_env.envs.core import BatchCore, EnvConfig, check_seed, single_info, warn_late_events
+from quad_env.envs.core import BatchCore, EnvConfig, check_seed, warn_late_events
+from quad_env.envs.info import single_info
 from quad_env.envs.options import EnvOptions, arguments_doc, env_signature
 from quad_env.params import QuadrotorParams
 

@@ -12,7 +12,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quad_env.envs import task as T
-from quad_env.envs.core import BatchCore, EnvConfig, check_seed, vector_info, warn_late_events
+from quad_env.envs.core import BatchCore, EnvConfig, check_seed, warn_late_events
+from quad_env.envs.info import vector_info
 from quad_env.envs.options import EnvOptions, env_signature
 from quad_env.envs.quadrotor_env import _DOC_COMMON
 from quad_env.params import QuadrotorParams

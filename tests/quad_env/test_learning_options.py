@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import quad_env  # noqa: F401 (registers the ids)
+from quad_env.trajectories import CODE_FIGURE8, CODE_HELIX, CODE_RANDOM_SMOOTH
 from quad_env import QuadrotorParams, trajectories
 from quad_env.envs import task as T
 from quad_env import records as rec
@@ -276,9 +277,9 @@ def test_track_families_cover_fast_figure8s_and_helices_and_hold_out_the_paper_t
     tracks = _drawn_tracks(venv, 8)
     codes = np.array([c for c, _ in tracks])
     n = len(codes)
-    assert 0.15 < np.mean(codes == T.CODE_RANDOM_SMOOTH) < 0.35
-    assert 0.15 < np.mean(codes == T.CODE_HELIX) < 0.35
-    assert 0.4 < np.mean(codes == T.CODE_FIGURE8) < 0.6
+    assert 0.15 < np.mean(codes == CODE_RANDOM_SMOOTH) < 0.35
+    assert 0.15 < np.mean(codes == CODE_HELIX) < 0.35
+    assert 0.4 < np.mean(codes == CODE_FIGURE8) < 0.6
     paper = {trajectories.EllipticalHelix().encode()[0]: trajectories.EllipticalHelix().encode()[1],
              trajectories.Figure8().encode()[0]: trajectories.Figure8().encode()[1]}
     t = np.linspace(0.0, 40.0, 4001)
@@ -287,7 +288,7 @@ def test_track_families_cover_fast_figure8s_and_helices_and_hold_out_the_paper_t
     for code, coef in tracks:
         if code in paper:
             assert not np.allclose(coef, paper[code], rtol=1e-6, atol=0.0)
-        if code == T.CODE_RANDOM_SMOOTH:
+        if code == CODE_RANDOM_SMOOTH:
             continue
         s = trajectories.decode(code, coef).evaluate(t)
         np.testing.assert_allclose(s.position[0], start, atol=1e-9)  # starts where the vehicle is
@@ -304,7 +305,7 @@ def test_track_families_cover_fast_figure8s_and_helices_and_hold_out_the_paper_t
 
 def test_default_training_tracks_are_unchanged_random_smooth():
     venv = gym.make_vec("quad_env/RandomTrack-v0", num_envs=16)
-    assert all(c == T.CODE_RANDOM_SMOOTH for c, _ in _drawn_tracks(venv, 2))
+    assert all(c == CODE_RANDOM_SMOOTH for c, _ in _drawn_tracks(venv, 2))
 
 
 def test_curriculum_hook_changes_weights_and_aggressiveness():

@@ -15,7 +15,6 @@ from gymnasium.vector import AutoresetMode
 import quad_env  # noqa: F401  (registers the ids)
 from quad_env.envs import QuadrotorEnv, QuadrotorVectorEnv
 from quad_env import threads
-from quad_env.envs import task as T
 
 
 def hover_actions(venv) -> np.ndarray:
@@ -68,7 +67,7 @@ def test_parallel_kernel_matches_single_env():
     """Sub-env i of a large (multi-threaded) vector env equals a single env seeded seed + i,
     and a vector env of one sub-env seeded the same way, including autoresets."""
     n = 2 * threads.MIN_VEHICLES_PER_THREAD + 3  # the parallel kernel on 2 threads
-    assert n >= T.PARALLEL_MIN
+    assert n >= threads.PARALLEL_MIN_VEHICLES
     kw = dict(scenario="random-track", max_episode_steps=80)
     venv = QuadrotorVectorEnv(n, **kw)
     picks = (0, 77, n - 1)
