@@ -82,17 +82,22 @@ class LearnedPolicy:
     ``model.predict`` (deterministic by default; ``model`` a ``policies.mlp.MLPPolicy`` or an
     SB3 model); actions are clipped to ``[-1, 1]``."""
 
-    def __init__(self, model: Any, normalize=None, obs_dim: int | None = None) -> None:
+    def __init__(self, model: Any, normalize=None, obs_dim: int | None = None,
+                 obs_index: np.ndarray | None = None) -> None:
         self.model = model
         self.normalize = normalize
         self.obs_dim = obs_dim
+        #: env observation columns the network reads (the layout it was trained on)
+        self.obs_index = obs_index
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
         if single:
             obs = obs[None]
-        if self.obs_dim is not None and obs.shape[1] != self.obs_dim:
+        if self.obs_index is not None:
+            obs = obs[:, self.obs_index]
+        elif self.obs_dim is not None and obs.shape[1] != self.obs_dim:
             raise ValueError(f"observation width {obs.shape[1]} != the model's {self.obs_dim}")
         x = self.normalize(obs) if self.normalize is not None else obs
         a, _ = self.model.predict(x, deterministic=deterministic)
@@ -180,20 +185,58 @@ def _single_obs_dim(env) -> int | None:
     return None if space is None else int(space.shape[-1])
 
 
-def _compose(meta: dict, model, env, normalize):
+def trained_layout(meta: dict) -> list[tuple[str, int]] | None:
+    """(name, size) of the observation entries a model was trained on: its record
+    (``obs_layout``), or for a model that predates it and read the base record (its width)
+    that record; None when unknown."""
+    from quad_env import records
+
+    if meta.get("obs_layout"):
+        return [(str(n), int(k)) for n, k in meta["obs_layout"]]
+    if meta.get("env_obs_dim") == records.OBS_DIM:
+        return records.layout_fields(records.OBS_LAYOUT)
+    return None
+
+
+def _obs_index(meta: dict, env, name: str) -> np.ndarray | None:
+    """Columns of ``env``'s observation that give the model's layout (None: the same)."""
+    from quad_env import records
+
+    layout = _env_attr(env, "obs_layout")
+    want = trained_layout(meta)
+    if layout is None or want is None:
+        dim = _single_obs_dim(env)
+        if meta.get("env_obs_dim") and dim and dim != meta["env_obs_dim"]:
+            raise ValueError(f"pretrained model {name!r} expects {meta['env_obs_dim']} "
+                             f"observation entries from the env, this env has {dim}")
+        return None
+    if records.layout_fields(layout) == want:
+        return None
+    for n, k in want:
+        if n not in layout or layout[n].stop - layout[n].start != k:
+            raise ValueError(f"pretrained model {name!r} was trained on observation entry "
+                             f"{n!r} ({k} floats), which this env does not produce "
+                             f"(its entries: {', '.join(n for n, _ in records.layout_fields(layout))})")
+    return records.select_indices(layout, [n for n, _ in want])
+
+
+def _compose(meta: dict, model, env, normalize, name: str = "model"):
     residual = meta.get("residual")
+    index = _obs_index(meta, env, name)
     if residual:
         from policies.residual import ResidualPolicy, make_base
 
         base = make_base(residual, env)
-        return ResidualPolicy(base, model, scale=meta.get("residual_scale", 0.1),
+        pol = ResidualPolicy(base, model, scale=meta.get("residual_scale", 0.1),
                               include_estimates=bool(meta.get("include_estimates", False)),
                               nominal=_env_attr(env, "nominal_params"), normalize=normalize,
                               gate=meta.get("residual_gate"),
                               level=meta.get("residual_level") or "action",
                               smoothing=float(meta.get("residual_smoothing") or 0.0),
                               ctrl_dt=_env_attr(env, "ctrl_dt"))
-    return LearnedPolicy(model, normalize, obs_dim=meta.get("env_obs_dim"))
+        pol.obs_index = index
+        return pol
+    return LearnedPolicy(model, normalize, obs_dim=meta.get("env_obs_dim"), obs_index=index)
 
 
 def _check_env(meta: dict, env, name: str) -> None:
@@ -202,10 +245,7 @@ def _check_env(meta: dict, env, name: str) -> None:
     if want and have and want != have:
         raise ValueError(f"pretrained model {name!r} was trained with action_type {want!r}; "
                          f"this env has {have!r}")
-    dim = _single_obs_dim(env)
-    if meta.get("env_obs_dim") and dim and dim != meta["env_obs_dim"]:
-        raise ValueError(f"pretrained model {name!r} expects {meta['env_obs_dim']} observation "
-                         f"entries from the env, this env has {dim}")
+    _obs_index(meta, env, name)  # the env can produce the layout the model was trained on
 
 
 def _load_safe(folder: Path, name: str, meta: dict, env):
@@ -219,7 +259,7 @@ def _load_safe(folder: Path, name: str, meta: dict, env):
     if norm is not None and norm.mean.shape != (model.obs_dim,):
         raise ValueError(f"{name}: normalization statistics of length {norm.mean.shape[0]}, the "
                          f"network takes {model.obs_dim} inputs")
-    return _compose(meta, model, env, norm)
+    return _compose(meta, model, env, norm, name)
 
 
 def load_pretrained(name: str, env, *, folder: str | Path | None = None, device: str = "cpu"):

@@ -304,7 +304,11 @@ class _Residual:
              + np.linalg.norm(o[:, 3:6], axis=1) / self.gate[1])
         return np.minimum(1.0, g)[:, None]
 
+    #: env observation columns the network reads (the layout it was trained on), None: all
+    obs_index: np.ndarray | None = None
+
     def _augment(self, obs: np.ndarray, base_action: np.ndarray, state) -> np.ndarray:
+        obs = obs if self.obs_index is None else np.asarray(obs)[:, self.obs_index]
         parts = [np.asarray(obs, dtype=np.float32)]
         if self.level == "action":
             parts.append(np.clip(base_action, -1.0, 1.0).astype(np.float32))

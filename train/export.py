@@ -121,24 +121,28 @@ def write_policy(model, folder: str | Path, *, name: str = "policy", meta: dict 
 def policy_meta(cfg) -> dict:
     """What ``load_run`` / ``load_pretrained`` need from a run's ``TrainConfig``, with the
     action type and observation width of its training env (checked when loading)."""
-    action_type, obs_dim = _env_facts(cfg)
+    action_type, obs_dim, obs_layout = _env_facts(cfg)
     return {"algo": cfg.algo, "env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs,
             "residual": cfg.residual, "residual_scale": cfg.residual_scale,
             "include_estimates": cfg.include_estimates, "residual_gate": cfg.residual_gate,
             "residual_level": cfg.residual_level, "residual_smoothing": cfg.residual_smoothing,
             "eval_env_kwargs": cfg.policy_env_kwargs(), "action_type": action_type,
-            "env_obs_dim": obs_dim, "seed": cfg.seed}
+            "env_obs_dim": obs_dim, "obs_layout": obs_layout, "seed": cfg.seed}
 
 
 # --------------------------------------------------------------------------------------------
 # run folder -> shipped files
 # --------------------------------------------------------------------------------------------
-def _env_facts(cfg) -> tuple[str | None, int]:
+def _env_facts(cfg) -> tuple[str | None, int, list | None]:
+    """Action type, observation width and layout ((name, size) entries) of the training env."""
+    from quad_env import records
     from train.envs import make_single
 
     env = make_single(cfg.env_id, cfg.env_kwargs)
     try:
-        return getattr(env.unwrapped, "action_type", None), int(env.observation_space.shape[0])
+        layout = getattr(env.unwrapped, "obs_layout", None)
+        return (getattr(env.unwrapped, "action_type", None), int(env.observation_space.shape[0]),
+                None if layout is None else [list(f) for f in records.layout_fields(layout)])
     finally:
         env.close()
 
