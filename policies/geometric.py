@@ -36,7 +36,7 @@ from quad_env import threads as _threads
 from quad_env.params import QuadrotorParams
 
 from policies import core
-from policies.allocation import AllocationModel, limit_yaw_one, mix_priority_one
+from policies.allocation import AllocationModel, feasible_wrench_one, mix_priority_one
 from policies.gains import GeometricGains
 
 __all__ = [
@@ -104,7 +104,7 @@ def _predict_one(obs, idx, st, nst, g, dt, o, inp, wr, nr, V, M, act):
             act[i] = _clip1(2.0 * (nr[i] - o[_O_NMIN]) / span - 1.0)
         return
     if mode == 0 and o[_O_YAWLIM] > 0.5:
-        limit_yaw_one(wr, ainv, o[_O_FMIN], o[_O_FMAX])
+        feasible_wrench_one(wr, ainv, o[_O_FMIN], o[_O_FMAX])
     if mode == 0:  # not clipped: the plant's mixer decides what the rotors give
         act[0] = 2.0 * wr[0] / o[_O_MAXF] - 1.0
         for k in range(3):
