@@ -12,10 +12,10 @@ from gymnasium import spaces
 from quad_env.envs import task as T
 
 from quad_env import records as rec
+from quad_env.envs.contract import EnvContract
 from quad_env.envs.core import BatchCore, EnvConfig, check_seed, warn_late_events
 from quad_env.envs.info import single_info
 from quad_env.envs.options import EnvOptions, arguments_doc, env_signature
-from quad_env.params import QuadrotorParams
 
 __all__ = ["QuadrotorEnv", "OBS_LAYOUT"]
 
@@ -130,7 +130,7 @@ _DOC_COMMON = r"""
 """
 
 
-class QuadrotorEnv(gym.Env):
+class QuadrotorEnv(EnvContract, gym.Env):
     __doc__ = r"""
     ## Description
 
@@ -166,37 +166,7 @@ class QuadrotorEnv(gym.Env):
         warn_late_events(self.config, self.config.default_max_episode_steps, single=True)
         self._seeds = [None]
 
-    # ---- contract attributes ----------------------------------------------------------------
-    @property
-    def obs_layout(self) -> dict[str, slice]:
-        """Observation layout: name -> slice (see the class docstring)."""
-        return dict(self.config.obs_layout)
-
-    def set_curriculum(self, reward_weights=None, aggressiveness=None) -> None:
-        """Curriculum hook: new reward weights (next step on) and/or track aggressiveness in
-        [0.05, 1] (next episode on); see ``core.BatchCore.set_curriculum``."""
-        self._core.set_curriculum(reward_weights, aggressiveness)
-
-    @property
-    def nominal_params(self) -> QuadrotorParams:
-        """The nominal airframe that scales the actions (the true one at t = 0 before
-        randomization)."""
-        return self.config.nominal_params
-
-    @property
-    def ctrl_dt(self) -> float:
-        """Control period (s): simulated time per step."""
-        return self.config.ctrl_dt
-
-    @property
-    def action_type(self) -> str:
-        return self.config.action_type
-
-    @property
-    def scenario(self):
-        """The resolved ``quad_env.scenarios.Scenario`` (events included)."""
-        return self.config.scenario
-
+    # ---- contract attributes: quad_env.envs.contract.EnvContract -----------------------------
     def action_to_wrench(self, action) -> tuple[float, np.ndarray]:
         """Collective thrust (N) and body torque (3,) (N m) that ``action`` (4,) commands
         (clipped first; for ``"ctbr"`` at the current measured rates)."""

@@ -12,11 +12,11 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from quad_env.envs import task as T
+from quad_env.envs.contract import EnvContract
 from quad_env.envs.core import BatchCore, EnvConfig, check_seed, warn_late_events
 from quad_env.envs.info import vector_info
 from quad_env.envs.options import EnvOptions, env_signature
 from quad_env.envs.quadrotor_env import _DOC_COMMON
-from quad_env.params import QuadrotorParams
 
 __all__ = ["QuadrotorVectorEnv"]
 
@@ -24,7 +24,7 @@ _AR = {AutoresetMode.NEXT_STEP: T.AR_NEXT, AutoresetMode.SAME_STEP: T.AR_SAME,
        AutoresetMode.DISABLED: T.AR_DISABLED}
 
 
-class QuadrotorVectorEnv(VectorEnv):
+class QuadrotorVectorEnv(EnvContract, VectorEnv):
     __doc__ = r"""
     ## Description
 
@@ -125,33 +125,7 @@ class QuadrotorVectorEnv(VectorEnv):
         self._reset_done = False
         self._renderers: dict[int, Any] = {}
 
-    # ---- contract attributes ----------------------------------------------------------------
-    @property
-    def obs_layout(self) -> dict[str, slice]:
-        """Observation layout: name -> slice (the single observation's last axis)."""
-        return dict(self.config.obs_layout)
-
-    def set_curriculum(self, reward_weights=None, aggressiveness=None) -> None:
-        """Curriculum hook: new reward weights (next step on) and/or track aggressiveness in
-        [0.05, 1] (next episode on); see ``core.BatchCore.set_curriculum``."""
-        self._core.set_curriculum(reward_weights, aggressiveness)
-
-    @property
-    def nominal_params(self) -> QuadrotorParams:
-        return self.config.nominal_params
-
-    @property
-    def ctrl_dt(self) -> float:
-        return self.config.ctrl_dt
-
-    @property
-    def action_type(self) -> str:
-        return self.config.action_type
-
-    @property
-    def scenario(self):
-        return self.config.scenario
-
+    # ---- contract attributes: quad_env.envs.contract.EnvContract -----------------------------
     def action_to_wrench(self, actions) -> tuple[np.ndarray, np.ndarray]:
         """Thrust (N,) and torque (N, 3) commanded by ``actions`` (N, 4) (see ``QuadrotorEnv``)."""
         a = np.asarray(actions, dtype=np.float64)
