@@ -10,9 +10,10 @@ import it lazily).
 
 from __future__ import annotations
 
+from policies import laws
 from policies.gains import GeometricGains, ParameterRanges, c_bound
 from policies.geometric import (AdaptiveGeometricPolicy, GeometricPolicy, LeeAdaptivePolicy,
-                                LeeGeometricPolicy, LogMapGeometricPolicy)
+                                LeeGeometricPolicy, LogMapGeometricPolicy, policy_class)
 
 __all__ = [
     "GeometricGains",
@@ -24,19 +25,16 @@ __all__ = [
     "LeeAdaptivePolicy",
     "LogMapGeometricPolicy",
     "REGISTRY",
+    "laws",
     "make",
     "names",
     "warmup",
     "load_pretrained",
 ]
 
-#: registry name -> policy class
-REGISTRY: dict[str, type[GeometricPolicy]] = {
-    "adaptive": AdaptiveGeometricPolicy,
-    "lee": LeeGeometricPolicy,
-    "lee-adaptive": LeeAdaptivePolicy,
-    "logmap": LogMapGeometricPolicy,
-}
+#: registry name -> policy class, one per registered control law (``policies.laws.LAWS``)
+REGISTRY: dict[str, type[GeometricPolicy]] = {law.name: policy_class(law.name)
+                                              for law in laws.LAWS}
 
 
 def names() -> list[str]:
@@ -77,17 +75,19 @@ def warmup() -> None:
     import numpy as np
 
     from policies import core, simulate  # noqa: F401
+    from policies.records import CONTROLLER_INPUT
 
-    for law in range(4):
-        pol = REGISTRY[core.LAW_NAMES[law]]()
+    big = core.PARALLEL_MIN_VEHICLES
+    for law in laws.LAWS:
+        pol = REGISTRY[law.name]()
         obs = np.zeros((1, pol.obs_dim), dtype=np.float32)
-        obs[0, 6:15] = np.eye(3).ravel()
-        obs[0, 30:39] = np.eye(3).ravel()
+        for name in ("rotation", "att_ref_rotation"):
+            obs[0, pol.obs_layout[name]] = np.eye(3).ravel()
         pol.predict(obs)
-        pol.predict(np.repeat(obs, core.PARALLEL_MIN_VEHICLES, axis=0))
-        st = core.initial_state(core.PARALLEL_MIN_VEHICLES, pol.packed_gains)
-        inp = np.zeros((core.PARALLEL_MIN_VEHICLES, core.IN_DIM))
-        inp[:, core.IN_R:core.IN_R + 9] = np.eye(3).ravel()
+        pol.predict(np.repeat(obs, big, axis=0))
+        st = core.initial_state(big, pol.packed_gains)
+        inp = np.zeros((big, core.IN_DIM))
+        inp[:, CONTROLLER_INPUT.slice("rotation")] = np.eye(3).ravel()
         core.controller_step(inp, st, pol.packed_gains, 0.005)
         core.controller_step(inp[:1], st[:1], pol.packed_gains, 0.005)
     for at in ("motor_speeds",):

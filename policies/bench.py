@@ -16,13 +16,15 @@ __all__ = ["benchmark", "main"]
 
 
 def _obs(n: int) -> np.ndarray:
-    from policies.geometric import DEFAULT_OBS_LAYOUT
+    from quad_env.records import OBS_DIM, OBS_LAYOUT
 
     rng = np.random.default_rng(0)
-    obs = np.zeros((n, 50), dtype=np.float32)
-    obs[:, DEFAULT_OBS_LAYOUT["rotation"]] = np.eye(3).ravel()
-    obs[:, DEFAULT_OBS_LAYOUT["att_ref_rotation"]] = np.eye(3).ravel()
-    obs[:, 0:6] = 0.1 * rng.normal(size=(n, 6))
+    obs = np.zeros((n, OBS_DIM), dtype=np.float32)
+    obs[:, OBS_LAYOUT["rotation"]] = np.eye(3).ravel()
+    obs[:, OBS_LAYOUT["att_ref_rotation"]] = np.eye(3).ravel()
+    errors = 0.1 * rng.normal(size=(n, 6))
+    obs[:, OBS_LAYOUT["position_error"]] = errors[:, :3]
+    obs[:, OBS_LAYOUT["velocity_error"]] = errors[:, 3:]
     return obs
 
 

@@ -42,7 +42,8 @@ import numpy as np
 
 from quad_env.params import QuadrotorParams
 
-from policies import core
+from policies import laws
+from policies.records import GAINS
 
 __all__ = ["ParameterRanges", "GeometricGains", "c_bound"]
 
@@ -473,62 +474,71 @@ class GeometricGains:
         I = np.eye(3)
         return (self.nominal_mass * (self.K_v @ self.K_p + I), self.nominal_mass * (self.K_v + self.K_p))
 
-    def pack(self, law: int, dt: float = 0.005) -> np.ndarray:
-        """The packed ``(G_DIM,)`` gains vector of the compiled core for ``law`` (``core.LAW_*``);
-        ``dt`` (s) is the control period the augmented-error filter is discretized for (the
-        kernel falls back to forward Euler when called with another period)."""
-        if law not in core.LAW_NAMES:
-            raise ValueError(f"unknown law {law!r}; expected one of {sorted(core.LAW_NAMES)}")
-        g = np.zeros(core.G_DIM)
+    def pack(self, law, dt: float = 0.005) -> np.ndarray:
+        """The packed ``(GAIN_DIM,)`` gains vector (``policies.records.GAINS``) of the compiled
+        core for ``law`` (a registered name or law code, ``policies.laws``); ``dt`` (s) is the
+        control period the augmented-error filter is discretized for (the kernel falls back to
+        forward Euler when called with another period)."""
+        entry = laws.get(law)
         I = np.eye(3)
-        g[core.G_LAW] = law
-        g[core.G_KP : core.G_KP + 9] = self.K_p.ravel()
-        g[core.G_KV : core.G_KV + 9] = self.K_v.ravel()
-        g[core.G_PX : core.G_PX + 9] = (self.K_v @ self.K_p + I).ravel()
-        g[core.G_PV : core.G_PV + 9] = (self.K_v + self.K_p).ravel()
-        kr = 2.0 * self.K_r if law == core.LAW_LEE_ADAPTIVE else self.K_r
-        g[core.G_KR : core.G_KR + 9] = kr.ravel()
-        g[core.G_KW : core.G_KW + 9] = self.K_w.ravel()
-        g[core.G_C] = self.c
-        adaptive_mass = law in (core.LAW_ADAPTIVE, core.LAW_LEE_ADAPTIVE)
-        g[core.G_GM] = self.gamma_m if adaptive_mass else 0.0
-        g[core.G_GJ] = self.gamma_J if adaptive_mass else 0.0
-        g[core.G_MNOM] = self.nominal_mass
-        g[core.G_JNOM : core.G_JNOM + 9] = self.nominal_inertia.ravel()
         mc, mr, me = self.ranges.mass_ball(self.projection)
-        g[core.G_MC], g[core.G_MR], g[core.G_MEPS] = mc, mr, me
         jc, jr, je = self.ranges.inertia_balls(self.projection)
-        g[core.G_JC : core.G_JC + 9] = jc.ravel()
-        g[core.G_JR : core.G_JR + 3] = jr
-        g[core.G_JEPS : core.G_JEPS + 3] = je
         tc, tr, te = self.ranges.theta_intervals(self.projection)
-        g[core.G_TC : core.G_TC + 6] = tc
-        g[core.G_TR : core.G_TR + 6] = tr
-        g[core.G_TEPS : core.G_TEPS + 6] = te
-        g[core.G_GRAV] = self.gravity
-        g[core.G_TAU_W] = self.rate_filter_tau
-        g[core.G_TAU_WD] = self.acc_filter_tau
-        g[core.G_WDD_CAP] = self.max_w_d_dot
-        g[core.G_ANALYTIC] = 1.0 if self.rate_source == "analytic" else 0.0
-        g[core.G_ADAPT_ATT] = 1.0 if self.adapt_inertia_in_attitude_mode else 0.0
-        g[core.G_ATT_THRUST] = self.attitude_thrust_scale
-        g[core.G_SING] = self.singular_threshold
-        g[core.G_SAT] = 1.0 if self.saturation_aware else 0.0
-        g[core.G_FMIN] = self.thrust_min
-        g[core.G_FMAX] = self.thrust_max
-        g[core.G_TANTILT] = math.tan(self.max_tilt) if self.max_tilt < math.pi / 2 else math.inf
         phi, gam = self.augmented_error_filter(dt)
-        g[core.G_XPHI : core.G_XPHI + 36] = phi.ravel()
-        g[core.G_XGAM : core.G_XGAM + 18] = gam.ravel()
-        g[core.G_XDT] = float(dt)
-        g[core.G_RMAX] = float(self.max_tilt_error)
-        g[core.G_XYMARG] = float(self.horizontal_thrust_margin)
-        if self.airframe is not None:
-            g[core.G_AINV : core.G_AINV + 16] = np.asarray(self.airframe.allocation_inverse).ravel()
-            g[core.G_RFMIN] = self.airframe.rotor_thrust_min
-            g[core.G_RFMAX] = self.airframe.rotor_thrust_max
-        else:
-            g[core.G_RFMAX] = math.inf
+        af = self.airframe
+        values = {
+            "law": entry.code,
+            "K_p": self.K_p.ravel(),
+            "K_v": self.K_v.ravel(),
+            "position_gain": (self.K_v @ self.K_p + I).ravel(),
+            "velocity_gain": (self.K_v + self.K_p).ravel(),
+            "K_r": (entry.attitude_gain_scale * self.K_r if entry.attitude_gain_scale != 1.0
+                    else self.K_r).ravel(),
+            "K_w": self.K_w.ravel(),
+            "c": self.c,
+            "gamma_m": self.gamma_m if entry.adapts_mass else 0.0,
+            "gamma_J": self.gamma_J if entry.adapts_inertia else 0.0,
+            "nominal_mass": self.nominal_mass,
+            "nominal_inertia": self.nominal_inertia.ravel(),
+            "mass_ball_centre": mc,
+            "mass_ball_radius": mr,
+            "mass_ball_eps": me,
+            "inertia_ball_centres": jc.ravel(),
+            "inertia_ball_radii": jr,
+            "inertia_ball_eps": je,
+            "theta_centres": tc,
+            "theta_half_widths": tr,
+            "theta_eps": te,
+            "gravity": self.gravity,
+            "rate_filter_tau": self.rate_filter_tau,
+            "acc_filter_tau": self.acc_filter_tau,
+            "max_w_d_dot": self.max_w_d_dot,
+            "analytic_rates": 1.0 if self.rate_source == "analytic" else 0.0,
+            "attitude_thrust_scale": self.attitude_thrust_scale,
+            "singular_threshold": self.singular_threshold,
+            "adapt_inertia_in_attitude_mode": 1.0 if self.adapt_inertia_in_attitude_mode else 0.0,
+            "saturation_aware": 1.0 if self.saturation_aware else 0.0,
+            "thrust_min": self.thrust_min,
+            "thrust_max": self.thrust_max,
+            "tan_max_tilt": math.tan(self.max_tilt) if self.max_tilt < math.pi / 2 else math.inf,
+            "xi_transition": phi.ravel(),
+            "xi_input": gam.ravel(),
+            "xi_dt": float(dt),
+            "model_allocation_inverse": (np.zeros(16) if af is None
+                                         else np.asarray(af.allocation_inverse).ravel()),
+            "rotor_thrust_min": 0.0 if af is None else af.rotor_thrust_min,
+            "rotor_thrust_max": math.inf if af is None else af.rotor_thrust_max,
+            "max_tilt_error": float(self.max_tilt_error),
+            "horizontal_thrust_margin": float(self.horizontal_thrust_margin),
+            "projected_thrust": 1.0 if entry.projected_thrust else 0.0,
+            "mass_law": 1.0 if entry.adapts_mass else 0.0,
+        }
+        missing = set(GAINS.names) - set(values)
+        if missing or len(values) != len(GAINS.names):
+            raise AssertionError(f"pack does not fill the gains {sorted(missing)}")
+        g = np.zeros(GAINS.size)
+        for name, value in values.items():
+            g[GAINS.slice(name)] = value
         return g
 
     def augmented_error_filter(self, dt: float) -> tuple[np.ndarray, np.ndarray]:

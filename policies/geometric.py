@@ -4,7 +4,7 @@
 ([17] with the paper's adaptive-mass backstepping position loop) and ``LogMapGeometricPolicy``
 ([22]) share one implementation: observations (N, obs_dim) -> normalized actions (N, 4), with
 the controller state (adaptive estimates, filter memories, diagnostics) carried in SB3's
-``state`` as a float64 array (N, ``core.ST_DIM``). Rows where ``episode_start`` is True are reset
+``state`` as a float64 array (N, ``ST_DIM``). Rows where ``episode_start`` is True are reset
 to the nominal estimates, so ``stable_baselines3.common.evaluation.evaluate_policy`` works
 unchanged on single and vector environments.
 
@@ -35,9 +35,16 @@ import numpy as np
 from quad_env import threads as _threads
 from quad_env.params import QuadrotorParams
 
-from policies import core
+from quad_env.records import OBS_LAYOUT
+
+from policies import core, laws
 from policies.allocation import AllocationModel, limit_yaw_one, mix_priority_one
 from policies.gains import GeometricGains
+from policies.linalg import JIT
+from policies.records import (CONTROLLER_STATE, IN_DIM, IN_FIELDS, IN_W, N_MATRICES, N_VECTORS,
+                              OUT_AINV, OUT_DIM, OUT_FMAX, OUT_FMIN, OUT_KATT, OUT_KF, OUT_MAXF,
+                              OUT_MAXTAU, OUT_MODE, OUT_NMAX, OUT_NMIN, OUT_RATE, OUT_YAWLIM,
+                              ST_DIM, ST_RERR, ST_WERR)
 
 __all__ = [
     "GeometricPolicy",
@@ -46,39 +53,16 @@ __all__ = [
     "LeeAdaptivePolicy",
     "LogMapGeometricPolicy",
     "DEFAULT_OBS_LAYOUT",
+    "policy_class",
     "ACTION_TYPES",
 ]
 
-_JIT = dict(cache=True, nogil=True, error_model="numpy")
+_JIT = JIT
 
 ACTION_TYPES = ("thrust_torque", "motor_speeds", "ctbr")
 
-#: docs/DESIGN.md's observation layout (50 floats)
-DEFAULT_OBS_LAYOUT: dict[str, slice] = {}
-_off = 0
-for _name, _size in (("position_error", 3), ("velocity_error", 3), ("rotation", 9),
-                     ("body_rates", 3), ("ref_acceleration", 3), ("ref_jerk", 3),
-                     ("ref_snap", 3), ("ref_yaw", 3), ("att_ref_rotation", 9),
-                     ("att_ref_rates", 3), ("att_ref_acc", 3), ("attitude_mode", 1),
-                     ("previous_action", 4)):
-    DEFAULT_OBS_LAYOUT[_name] = slice(_off, _off + _size)
-    _off += _size
-del _off, _name, _size
-
-# output-stage parameters (float64 vector)
-_O_MODE = 0  # 0 thrust_torque, 1 motor_speeds, 2 ctbr
-_O_MAXF = 1
-_O_MAXTAU = 2  # 3
-_O_RATE = 5  # 3 (ctbr max rates)
-_O_KATT = 8  # 3
-_O_YAWLIM = 11
-_O_FMIN = 12
-_O_FMAX = 13
-_O_KF = 14
-_O_NMIN = 15
-_O_NMAX = 16
-_O_AINV = 17  # 16
-_O_DIM = 33
+#: the environment's observation layout without options (``quad_env.records.OBS_LAYOUT``)
+DEFAULT_OBS_LAYOUT: dict[str, slice] = dict(OBS_LAYOUT)
 
 
 @nb.njit(**_JIT)
@@ -92,27 +76,27 @@ def _clip1(x):
 
 @nb.njit(**_JIT)
 def _predict_one(obs, idx, st, nst, g, dt, o, inp, wr, nr, V, M, act):
-    for k in range(core.IN_DIM):
+    for k in range(IN_DIM):
         inp[k] = obs[idx[k]]
     core.control_one(inp, st, g, dt, wr, nst, V, M)
-    mode = int(o[_O_MODE])
-    ainv = o[_O_AINV:_O_AINV + 16]
+    mode = int(o[OUT_MODE])
+    ainv = o[OUT_AINV:OUT_AINV + 16]
     if mode == 1:
-        mix_priority_one(wr, ainv, o[_O_FMIN], o[_O_FMAX], o[_O_KF], nr)
-        span = o[_O_NMAX] - o[_O_NMIN]
+        mix_priority_one(wr, ainv, o[OUT_FMIN], o[OUT_FMAX], o[OUT_KF], nr)
+        span = o[OUT_NMAX] - o[OUT_NMIN]
         for i in range(4):
-            act[i] = _clip1(2.0 * (nr[i] - o[_O_NMIN]) / span - 1.0)
+            act[i] = _clip1(2.0 * (nr[i] - o[OUT_NMIN]) / span - 1.0)
         return
-    if mode == 0 and o[_O_YAWLIM] > 0.5:
-        limit_yaw_one(wr, ainv, o[_O_FMIN], o[_O_FMAX])
-    act[0] = _clip1(2.0 * wr[0] / o[_O_MAXF] - 1.0)
+    if mode == 0 and o[OUT_YAWLIM] > 0.5:
+        limit_yaw_one(wr, ainv, o[OUT_FMIN], o[OUT_FMAX])
+    act[0] = _clip1(2.0 * wr[0] / o[OUT_MAXF] - 1.0)
     if mode == 0:
         for k in range(3):
-            act[1 + k] = _clip1(wr[1 + k] / o[_O_MAXTAU + k])
+            act[1 + k] = _clip1(wr[1 + k] / o[OUT_MAXTAU + k])
     else:
         for k in range(3):
-            wdb = nst[core.ST_WERR + k] + inp[core.IN_W + k]
-            act[1 + k] = _clip1((wdb + o[_O_KATT + k] * nst[core.ST_RERR + k]) / o[_O_RATE + k])
+            wdb = nst[ST_WERR + k] + inp[IN_W + k]
+            act[1 + k] = _clip1((wdb + o[OUT_KATT + k] * nst[ST_RERR + k]) / o[OUT_RATE + k])
 
 
 @nb.njit(**_JIT)
@@ -145,11 +129,11 @@ def _predict_parallel(obs, idx, st, nst, g, dt, o, act):
     n = obs.shape[0]
     nblocks = min(n, 64)
     for b in nb.prange(nblocks):
-        inp = np.empty(core.IN_DIM)
+        inp = np.empty(IN_DIM)
         wr = np.empty(4)
         nr = np.empty(4)
-        V = np.empty((core._NV, 3))
-        M = np.empty((8, 3, 3))
+        V = np.empty((N_VECTORS, 3))
+        M = np.empty((N_MATRICES, 3, 3))
         lo = b * n // nblocks
         hi = (b + 1) * n // nblocks
         for i in range(lo, hi):
@@ -160,13 +144,13 @@ def _predict_parallel(obs, idx, st, nst, g, dt, o, act):
 def _layout_indices(layout) -> tuple[np.ndarray, int]:
     """Column indices (IN_DIM,) of the controller inputs in an observation with ``layout``
     (name -> slice / (start, stop) / index array), and the observation width it implies."""
-    idx = np.empty(core.IN_DIM, dtype=np.int64)
+    idx = np.empty(IN_DIM, dtype=np.int64)
     width = 0
     for name, sl in layout.items():
         cols = _cols(sl)
         if cols.size:
             width = max(width, int(cols.max()) + 1)
-    for name, (off, size) in core.IN_FIELDS.items():
+    for name, (off, size) in IN_FIELDS.items():
         if name not in layout:
             raise ValueError(f"observation layout lacks {name!r} (has {sorted(layout)})")
         cols = _cols(layout[name])
@@ -274,32 +258,31 @@ class GeometricPolicy:
         self.obs_layout = dict(DEFAULT_OBS_LAYOUT if obs_layout is None else obs_layout)
         self._idx, self.obs_dim = _layout_indices(self.obs_layout)
         self._g = np.ascontiguousarray(gains.pack(self.law, ctrl_dt))
-        o = np.zeros(_O_DIM)
-        o[_O_MODE] = ACTION_TYPES.index(action_type)
-        o[_O_MAXF] = p.max_thrust
-        o[_O_MAXTAU:_O_MAXTAU + 3] = p.max_torque
+        o = np.zeros(OUT_DIM)
+        o[OUT_MODE] = ACTION_TYPES.index(action_type)
+        o[OUT_MAXF] = p.max_thrust
+        o[OUT_MAXTAU:OUT_MAXTAU + 3] = p.max_torque
         if action_type == "ctbr":
             if ctbr_max_rates is None:
                 raise ValueError("action_type 'ctbr' needs ctbr_max_rates (the env's rate scaling)")
             rates = np.broadcast_to(np.asarray(ctbr_max_rates, dtype=np.float64), (3,))
             if not np.all(np.isfinite(rates)) or np.any(rates <= 0):
                 raise ValueError(f"ctbr_max_rates must be 3 values > 0, got {ctbr_max_rates!r}")
-            o[_O_RATE:_O_RATE + 3] = rates
+            o[OUT_RATE:OUT_RATE + 3] = rates
         else:
-            o[_O_RATE:_O_RATE + 3] = 1.0
-        o[_O_KATT:_O_KATT + 3] = np.diag(gains.K_r) / np.diag(gains.K_w)
-        o[_O_YAWLIM] = 1.0 if yaw_limit else 0.0
+            o[OUT_RATE:OUT_RATE + 3] = 1.0
+        o[OUT_KATT:OUT_KATT + 3] = np.diag(gains.K_r) / np.diag(gains.K_w)
+        o[OUT_YAWLIM] = 1.0 if yaw_limit else 0.0
         alloc = AllocationModel(p)
-        o[_O_FMIN], o[_O_FMAX], o[_O_KF] = alloc.fmin, alloc.fmax, alloc.k_f
-        o[_O_NMIN], o[_O_NMAX] = alloc.n_min, alloc.n_max
-        o[_O_AINV:_O_AINV + 16] = alloc.ainv
+        o[OUT_FMIN], o[OUT_FMAX], o[OUT_KF] = alloc.fmin, alloc.fmax, alloc.k_f
+        o[OUT_NMIN], o[OUT_NMAX] = alloc.n_min, alloc.n_max
+        o[OUT_AINV:OUT_AINV + 16] = alloc.ainv
         self._o = o
         self.yaw_limit = bool(yaw_limit)
-        self._inp = np.empty(core.IN_DIM)
+        self._inp = np.empty(IN_DIM)
         self._wr = np.empty(4)
         self._nr = np.empty(4)
-        self._V = np.empty((core._NV, 3))
-        self._M = np.empty((8, 3, 3))
+        self._V, self._M = core.workspace()
 
     # ---- construction from an environment ----------------------------------------------------
     @classmethod
@@ -387,8 +370,8 @@ class GeometricPolicy:
             st = core.initial_state(n, self._g)
         else:
             st = np.asarray(state, dtype=np.float64)
-            if st.shape != (n, core.ST_DIM):
-                raise ValueError(f"state must have shape ({n}, {core.ST_DIM}), got {st.shape} "
+            if st.shape != (n, ST_DIM):
+                raise ValueError(f"state must have shape ({n}, {ST_DIM}), got {st.shape} "
                                  "(pass state=None to start fresh controllers)")
             if episode_start is not None:
                 es = np.asarray(episode_start, dtype=bool).reshape(-1)
@@ -398,7 +381,7 @@ class GeometricPolicy:
                     st = np.array(st, copy=True)
                     core.reset_rows(st, es, self._g)
             st = np.ascontiguousarray(st)
-        nst = np.empty((n, core.ST_DIM))
+        nst = np.empty((n, ST_DIM))
         act = np.empty((n, 4))
         if n >= core.PARALLEL_MIN_VEHICLES:
             bad = _threads.run_parallel(n, _predict_parallel, obs, self._idx, st, nst, self._g,
@@ -438,25 +421,29 @@ class GeometricPolicy:
         ``projection_active_mass`` / ``projection_active_inertia`` (steps with h > 0) and
         ``h_max_mass`` / ``h_max_inertia``."""
         st = np.atleast_2d(np.asarray(state, dtype=np.float64))
-        if st.shape[1] != core.ST_DIM:
-            raise ValueError(f"state must have shape (N, {core.ST_DIM}), got {st.shape}")
+        if st.shape[1] != ST_DIM:
+            raise ValueError(f"state must have shape (N, {ST_DIM}), got {st.shape}")
         n = st.shape[0]
+
+        def field(name):
+            return st[:, CONTROLLER_STATE.slice(name)]
+
+        def scalar(name):
+            return st[:, CONTROLLER_STATE.offset(name)].copy()
+
+        wrench = field("wrench")
         return dict(
-            m_hat=st[:, core.ST_MHAT].copy(),
-            J_hat=st[:, core.ST_JHAT:core.ST_JHAT + 9].reshape(n, 3, 3).copy(),
-            R_d=st[:, core.ST_RDPREV:core.ST_RDPREV + 9].reshape(n, 3, 3).copy(),
-            r_err=st[:, core.ST_RERR:core.ST_RERR + 3].copy(),
-            w_err=st[:, core.ST_WERR:core.ST_WERR + 3].copy(),
-            thrust=st[:, core.ST_WRENCH].copy(),
-            torque=st[:, core.ST_WRENCH + 1:core.ST_WRENCH + 4].copy(),
-            attitude_mode=st[:, core.ST_MODE].copy(),
-            steps=st[:, core.ST_STEPS].copy(),
-            clamp_count_mass=st[:, core.ST_CLAMP_M].copy(),
-            clamp_count_inertia=st[:, core.ST_CLAMP_J].copy(),
-            projection_active_mass=st[:, core.ST_ACTIVE_M].copy(),
-            projection_active_inertia=st[:, core.ST_ACTIVE_J].copy(),
-            h_max_mass=st[:, core.ST_HMAX_M].copy(),
-            h_max_inertia=st[:, core.ST_HMAX_J].copy(),
+            m_hat=scalar("m_hat"),
+            J_hat=field("J_hat").reshape(n, 3, 3).copy(),
+            R_d=field("R_d").reshape(n, 3, 3).copy(),
+            r_err=field("r_err").copy(),
+            w_err=field("w_err").copy(),
+            thrust=wrench[:, 0].copy(),
+            torque=wrench[:, 1:4].copy(),
+            **{name: scalar(name) for name in (
+                "attitude_mode", "steps", "clamp_count_mass", "clamp_count_inertia",
+                "projection_active_mass", "projection_active_inertia", "h_max_mass",
+                "h_max_inertia")},
         )
 
     def __repr__(self) -> str:
@@ -468,7 +455,7 @@ class AdaptiveGeometricPolicy(GeometricPolicy):
     """The paper's controller: backstepping thrust with adaptive mass, log-map attitude with
     ``J_l^-T``, adaptive inertia with the composite error, Gamma-projection on both."""
 
-    law = core.LAW_ADAPTIVE
+    law = laws.get("adaptive").code
     name = "adaptive"
 
 
@@ -476,7 +463,7 @@ class LeeGeometricPolicy(GeometricPolicy):
     """[16] Lee, Leok, McClamroch 2010: trace attitude error, nominal mass and inertia, PD
     position loop with gains matched to the backstepping loop."""
 
-    law = core.LAW_LEE
+    law = laws.get("lee").code
     name = "lee"
 
 
@@ -484,12 +471,35 @@ class LeeAdaptivePolicy(GeometricPolicy):
     """[17] T. Lee's square-root attitude error with adaptive inertia, paired with the paper's
     adaptive-mass backstepping position loop (``equations.md`` section 7)."""
 
-    law = core.LAW_LEE_ADAPTIVE
+    law = laws.get("lee-adaptive").code
     name = "lee-adaptive"
 
 
 class LogMapGeometricPolicy(GeometricPolicy):
     """[22] the log-map geometric tracking controller with nominal mass and inertia."""
 
-    law = core.LAW_LOGMAP
+    law = laws.get("logmap").code
     name = "logmap"
+
+
+_MADE: dict[str, type[GeometricPolicy]] = {}
+
+
+def policy_class(law) -> type[GeometricPolicy]:
+    """The policy class of a registered law (name or code): the subclass its ``Law`` entry
+    names, or one made from the entry (a law needs no class of its own).
+
+    Raises:
+        ValueError: unknown law (``policies.laws.get``).
+    """
+    entry = laws.get(law)
+    cls = globals().get(entry.policy_class) if entry.policy_class else None
+    if isinstance(cls, type) and issubclass(cls, GeometricPolicy) and cls.law == entry.code:
+        return cls
+    if entry.policy_class:
+        raise ValueError(f"law {entry.name!r} names the policy class {entry.policy_class!r}, "
+                         "which policies.geometric does not define for it")
+    if entry.name not in _MADE:
+        _MADE[entry.name] = type(f"GeometricPolicy[{entry.name}]", (GeometricPolicy,), dict(
+            law=entry.code, name=entry.name, __doc__=entry.title, __module__=__name__))
+    return _MADE[entry.name]

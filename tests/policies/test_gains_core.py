@@ -10,7 +10,7 @@ import pytest
 from quad_env import so3
 from quad_env.params import QuadrotorParams
 
-from policies import core
+from policies import adaptation, core, records
 from policies.gains import (PAPER_INERTIA_JUMP, GeometricGains, ParameterRanges, c_bound)
 from tests.policies.helpers import attitude_inputs
 
@@ -86,8 +86,8 @@ def test_lee_gains_are_the_expanded_backstepping_gains():
     m = g.nominal_mass
     np.testing.assert_allclose(kx, m * (g.K_v @ g.K_p + np.eye(3)))
     np.testing.assert_allclose(kv, m * (g.K_v + g.K_p))
-    assert g.pack(core.LAW_LEE_ADAPTIVE)[core.G_KR] == pytest.approx(2 * g.K_r[0, 0])
-    assert g.pack(core.LAW_LOGMAP)[core.G_GM] == 0 and g.pack(core.LAW_LOGMAP)[core.G_GJ] == 0
+    assert g.pack(core.LAW_LEE_ADAPTIVE)[records.GAIN_KR] == pytest.approx(2 * g.K_r[0, 0])
+    assert g.pack(core.LAW_LOGMAP)[records.GAIN_GM] == 0 and g.pack(core.LAW_LOGMAP)[records.GAIN_GJ] == 0
 
 
 # ---- core -------------------------------------------------------------------------------------
@@ -213,9 +213,9 @@ def test_projection_keeps_estimates_in_their_sets():
     center = G
     y = np.array([1e3])
     for _ in range(200):
-        h, cl = core._proj_step(th, y, 1, 0.1, center, core.G_MC, 1, G[core.G_MR], G[core.G_MEPS], 0.005)
-    rmax = G[core.G_MR] + G[core.G_MEPS]
-    assert th[0] == pytest.approx(G[core.G_MC] + rmax, rel=1e-9)
+        h, cl = adaptation.proj_step(th, y, 1, 0.1, center, records.GAIN_MC, 1, G[records.GAIN_MR], G[records.GAIN_MEPS], 0.005)
+    rmax = G[records.GAIN_MR] + G[records.GAIN_MEPS]
+    assert th[0] == pytest.approx(G[records.GAIN_MC] + rmax, rel=1e-9)
     # inertia column, random directions; the true column of the jump stays closer (Proj prop.)
     rng = np.random.default_rng(3)
     for j in range(3):
@@ -224,10 +224,10 @@ def test_projection_keeps_estimates_in_their_sets():
         for _ in range(2000):
             yv = rng.normal(size=3) * 50
             before = col.copy()
-            core._proj_step(col, yv, 3, 1e-2, G, core.G_JC + j, 3, G[core.G_JR + j],
-                            G[core.G_JEPS + j], 0.005)
-            d = col - G[core.G_JC + j:core.G_JC + j + 9:3]
-            assert np.linalg.norm(d) <= (G[core.G_JR + j] + G[core.G_JEPS + j]) * (1 + 1e-12)
+            adaptation.proj_step(col, yv, 3, 1e-2, G, records.GAIN_JC + j, 3, G[records.GAIN_JR + j],
+                            G[records.GAIN_JEPS + j], 0.005)
+            d = col - G[records.GAIN_JC + j:records.GAIN_JC + j + 9:3]
+            assert np.linalg.norm(d) <= (G[records.GAIN_JR + j] + G[records.GAIN_JEPS + j]) * (1 + 1e-12)
             # (theta - theta*)^T (Proj(y) - y) <= 0 up to O(step^2): the estimate never moves
             # away from the true value faster than the unprojected law would
             free = before + 0.005 * 1e-2 * yv

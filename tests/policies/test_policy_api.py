@@ -12,7 +12,7 @@ import pytest
 
 import quad_env  # noqa: F401  (registers the environments)
 import policies
-from policies import core
+from policies import core, records
 from policies.gains import GeometricGains
 from policies.geometric import DEFAULT_OBS_LAYOUT
 from policies.simulate import fly, tracking_mse
@@ -197,12 +197,12 @@ def test_projection_through_the_env_with_noise():
         a, st = pol.predict(obs, st)
         obs, _, term, _, info = env.step(a)
         assert not term
-        assert abs(st[0, core.ST_MHAT] - G[core.G_MC]) <= (G[core.G_MR] + G[core.G_MEPS]) * (1 + 1e-9)
+        assert abs(st[0, core.ST_MHAT] - G[records.GAIN_MC]) <= (G[records.GAIN_MR] + G[records.GAIN_MEPS]) * (1 + 1e-9)
     d = pol.diagnostics(st)
     J = d["J_hat"][0]
     for j in range(3):
-        assert np.linalg.norm(J[:, j] - G[core.G_JC + j:core.G_JC + j + 9:3]) <= \
-            (G[core.G_JR + j] + G[core.G_JEPS + j]) * (1 + 1e-9)
+        assert np.linalg.norm(J[:, j] - G[records.GAIN_JC + j:records.GAIN_JC + j + 9:3]) <= \
+            (G[records.GAIN_JR + j] + G[records.GAIN_JEPS + j]) * (1 + 1e-9)
     assert d["h_max_mass"][0] > 0 and d["h_max_inertia"][0] > 0
     assert d["h_max_mass"][0] <= 1 and d["h_max_inertia"][0] <= 1
     assert d["clamp_count_mass"][0] == 0 and d["clamp_count_inertia"][0] == 0

@@ -13,7 +13,7 @@ import pytest
 
 from quad_env.params import QuadrotorParams
 
-from policies import core
+from policies import core, records
 from policies.gains import PAPER_INERTIA_JUMP, GeometricGains
 from policies.simulate import fly
 from tests.policies.helpers import (attitude_errors, attitude_reference, exact_gains, mambo_with,
@@ -106,7 +106,7 @@ def _v5_run(sign: float):
     g = GeometricGains.mambo(rate_source="analytic", adapt_inertia_in_attitude_mode=True)
     assert g.c < g.c_bound(PAPER_INERTIA_JUMP)
     G = g.pack(core.LAW_ADAPTIVE)
-    G[core.G_GJ] *= sign
+    G[records.GAIN_GJ] *= sign
     rng = np.random.default_rng(8)
     R0 = random_rotations(8, 2.0, rng)
     w0 = rng.normal(size=(8, 3))
