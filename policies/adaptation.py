@@ -128,7 +128,7 @@ def record_projection(stats, h, clamped):
 _KP_PERR, _MASS, _MASS_RATE = allocate_vectors("mass_law", "K_p_p_err", "m_hat", "m_hat_rate")
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def mass_law(inp, g, m_hat, xi_v, regressor, dt, V):
     """The new ``m_hat`` after one projected step of ``gamma_m y_m``,
     ``y_m = -((v - p_ref_dot) + K_p p_err - xi_v) . regressor``."""
@@ -159,7 +159,7 @@ _E, _WXE, _COL, _COL_RATE = allocate_vectors("inertia_columns_law", "e", "w_cros
                                              "column_rate")
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def inertia_columns_law(g, dt, V, M):
     """The paper's inertia law on each column of ``J_hat`` (``M[M_JHAT]``, in place)."""
     J_hat = M[M_JHAT]
@@ -193,7 +193,7 @@ _U, _A, _WXU, _THETA, _THETA_2, _THETA_RATE, _THETA_RATE_2, _TK, _YK = allocate_
     "theta_rate_2", "theta_k", "theta_k_rate")
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def inertia_theta_law(g, dt, eR, V, M):
     """[17]'s inertia law on ``theta`` (the symmetric ``J_hat``, ``M[M_JHAT]``, in place), with
     ``u = e_W + c e_R``: ``theta_dot = gamma (Y(a)^T u + Y(w)^T (w x u))``."""

@@ -97,7 +97,7 @@ def workspace() -> tuple[np.ndarray, np.ndarray]:
     return np.empty((N_VECTORS, 3)), np.empty((N_MATRICES, 3, 3))
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def _load_state(inp, st, V, M):
     """Copy what the kernel reads of ``st`` and ``inp`` into the workspace (``nst`` may alias
     ``st``, so nothing is read from it after the first write)."""
@@ -127,7 +127,7 @@ def _load_state(inp, st, V, M):
         zero[i] = 0.0
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def _store_state(m_hat, steps, nsat, att_mode, out, nst, V, M):
     """Write the new controller state ``nst`` from the workspace and the wrench ``out``."""
     J_hat = M[M_JHAT]

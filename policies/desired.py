@@ -191,7 +191,7 @@ def _cap(v, cap):
             v[i] *= s
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def desired_rates(inp, g, dt, sgn, a_norm, initialized, V, M):
     """``w_d``, ``w_d_dot`` (``V[V_WD]``, ``V[V_WDD]``) of ``R_d`` (``M[M_RD]``) and the rate
     filter's memories (``V[V_WDF]``, ``V[V_WDDF]``): analytic when that gain is set (and
@@ -236,7 +236,7 @@ def desired_rates(inp, g, dt, sgn, a_norm, initialized, V, M):
             wdd[i] = 0.0
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def attitude_reference(inp, V, M):
     """Attitude-only mode: ``R_d``, ``w_d``, ``w_d_dot`` from the reference (the rate filter's
     memories follow them)."""

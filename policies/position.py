@@ -70,7 +70,7 @@ def bound_thrust_vector(a, m, fmin, fmax, tan_tilt, xy_margin, out):
 
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def tilt_governor(z, R, r_max):
     """Keep the desired thrust axis ``z`` (unit, in place) at most ``r_max`` from the current
     body z axis (slerp towards it); yaw is left to the yaw law (the tilt has priority)."""
@@ -93,7 +93,7 @@ _PX_PERR, _PV_VERR, _A_BOUNDED = allocate_vectors("position_loop", "px_p_err", "
                                                   "a_bounded")
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def position_loop(inp, g, m_hat, dt, V, M):
     """Commanded acceleration ``V[V_ACMD]`` (bounded when saturation-aware; ``V[V_AC]`` keeps
     the unbounded ``a_c``), thrust axis ``V[V_Z]`` and collective thrust.

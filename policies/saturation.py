@@ -30,7 +30,7 @@ _A_APP, _DELTA_A, _XI_NEXT, _XI_NEXT_2, _KP_XIP, _KV_XIV = allocate_vectors(
     "saturation_stage", "a_app", "delta_a", "xi_next", "xi_next_2", "K_p_xi_p", "K_v_xi_v")
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def saturation_stage(inp, g, f, m_hat, dt, V, M):
     """Advance ``xi`` (``V[V_XI]``, 6 floats) and return ``m_hat`` after the augmented mass
     law, for the commanded thrust ``f`` and torque ``V[V_TAU]``."""

@@ -26,7 +26,7 @@ __all__ = ["Law", "LAWS", "get", "names", "attitude_law", "LAW_NAMES", "LAW_ADAP
 LAWS: tuple[Law, ...] = (adaptive.LAW, lee.LAW, lee_adaptive.LAW, logmap.LAW)
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def attitude_law(code, g, dt, att_mode, V, M):
     """The torque ``V[V_TAU]`` of the law ``code`` (NaN for a code no law has)."""
     if code == adaptive.CODE:

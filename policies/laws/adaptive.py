@@ -14,7 +14,7 @@ from policies.linalg import JIT
 CODE = 0
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def attitude(g, dt, att_mode, V, M):
     logmap.torque(g, V, M)
     if inertia_law_runs(g, att_mode):

@@ -60,7 +60,7 @@ class Law:
 (_WDDB_MINUS_WXWDB,) = allocate_vectors("attitude_errors", "w_d_dot_b_minus_w_x_w_db")
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def attitude_errors(V, M):
     """From ``R``, ``w``, ``R_d``, ``w_d``, ``w_d_dot`` and ``J_hat`` in the workspace::
 

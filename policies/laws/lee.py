@@ -29,7 +29,7 @@ def trace_error(Re, eR):
     eR[2] = 0.5 * (Re[0, 1] - Re[1, 0])
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def torque(g, eR, V):
     """``V[V_TAU] = -k_R e_R - k_W e_W`` + feed-forward + gyroscopic, ``e_W = -w_err``."""
     kr_er = V[_KR_ER]
@@ -43,7 +43,7 @@ def torque(g, eR, V):
         tau[i] = -kr_er[i] + kw_werr[i] + ff[i] + wxJw[i]
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def attitude(g, dt, att_mode, V, M):
     eR = V[_ER]
     trace_error(M[M_RE], eR)

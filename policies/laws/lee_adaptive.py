@@ -24,7 +24,7 @@ CODE = 2
 (_ER,) = allocate_vectors("lee-adaptive", "e_R")
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def attitude(g, dt, att_mode, V, M):
     Re = M[M_RE]
     eR = V[_ER]

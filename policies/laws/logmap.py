@@ -22,7 +22,7 @@ _KR_R, _FEEDBACK, _KW_WERR = allocate_vectors("logmap", "K_r_r", "J_l_inv_T_K_r_
 (_JL_INV,) = allocate_matrices("logmap", "J_l_inv")
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def torque(g, V, M):
     """``V[V_TAU]`` = feed-forward + gyroscopic + ``J_l(r)^-T K_r r + K_w w_err`` (eq. 32)."""
     r = V[V_RERR]
@@ -41,7 +41,7 @@ def torque(g, V, M):
         tau[i] = ff[i] + wxJw[i] + fb[i] + kw_werr[i]
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def attitude(g, dt, att_mode, V, M):
     torque(g, V, M)
 
