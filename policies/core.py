@@ -40,12 +40,14 @@ instead of 88 %. The saturation-aware stages are inactive in this mode.
 from __future__ import annotations
 
 import math
+import pkgutil
 
 import numba as nb
 import numpy as np
 
 from quad_env import threads as _threads
 
+from policies import laws as _laws
 from policies.adaptation import CLAMP_TOL
 from policies.desired import attitude_reference, desired_attitude, desired_rates
 from policies.laws import (LAW_ADAPTIVE, LAW_LEE, LAW_LEE_ADAPTIVE, LAW_LOGMAP, LAW_NAMES,
@@ -81,12 +83,22 @@ __all__ = [
     "control_batch",
     "control_one",
     "workspace",
+    "KERNEL_MODULES",
     # re-exported from policies.records (readers of controller inputs and state find them here)
     "IN_PERR", "IN_VERR", "IN_R", "IN_W", "IN_ACC", "IN_JERK", "IN_SNAP", "IN_YAW", "IN_RATT",
     "IN_WATT", "IN_WDATT", "IN_MODE", "ST_MHAT", "ST_JHAT", "ST_RDPREV", "ST_WDF", "ST_WDDF",
     "ST_INIT", "ST_RERR", "ST_WRENCH", "ST_CLAMP_M", "ST_CLAMP_J", "ST_ACTIVE_M", "ST_ACTIVE_J",
     "ST_HMAX_M", "ST_HMAX_J", "ST_STEPS", "ST_WERR", "ST_MODE", "ST_XI", "ST_SAT",
 ]
+
+#: the modules whose code the compiled controller runs (what a cache of controller results,
+#: e.g. ``evaluate.paper``'s code fingerprint, must hash): this one, its units and every law
+KERNEL_MODULES: tuple[str, ...] = (
+    "policies.core", "policies.records", "policies.linalg", "policies.position",
+    "policies.desired", "policies.adaptation", "policies.saturation", "policies.allocation",
+    "policies.laws",
+    *sorted(f"policies.laws.{m.name}" for m in pkgutil.iter_modules(_laws.__path__)),
+)
 
 # Below this many vehicles the thread pool costs more than it saves.
 PARALLEL_MIN_VEHICLES = _threads.PARALLEL_MIN_VEHICLES  # serial below (quad_env.threads)

@@ -16,7 +16,7 @@ controller exactly.
 
     g = min(1, |p - p_ref| / r_p + |v - p_ref_dot| / r_v)
 
-from the observation's first six entries (quad_env's layout: position error, velocity error).
+from the observation's ``position_error`` and ``velocity_error`` entries (by name).
 The gated residual fades out as the vehicle nears its reference (it vanishes on it), so the
 learner reshapes large transients only (a start with a velocity step, a parameter jump) and no
 learned bias can offset the steady state. Without a gate a learned residual
@@ -297,11 +297,12 @@ class _Residual:
         if self.gate is None:
             return None
         o = np.asarray(obs, dtype=np.float64)
-        if o.shape[1] < 6:
+        p_err, v_err = _OBS_LAYOUT["position_error"], _OBS_LAYOUT["velocity_error"]
+        if o.shape[1] < max(p_err.stop, v_err.stop):
             raise ValueError("a residual gate needs quad_env's observation layout (position "
                              "error, velocity error first)")
-        g = (np.linalg.norm(o[:, 0:3], axis=1) / self.gate[0]
-             + np.linalg.norm(o[:, 3:6], axis=1) / self.gate[1])
+        g = (np.linalg.norm(o[:, p_err], axis=1) / self.gate[0]
+             + np.linalg.norm(o[:, v_err], axis=1) / self.gate[1])
         return np.minimum(1.0, g)[:, None]
 
     def _augment(self, obs: np.ndarray, base_action: np.ndarray, state) -> np.ndarray:
