@@ -14,15 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-CONTROLLERS = ("adaptive", "lee", "lee-adaptive", "logmap")
-#: the paper's reference labels
-METHOD = {"lee": "[16]", "lee-adaptive": "[17]", "logmap": "[22]", "adaptive": "ours"}
-METHOD_LONG = {
-    "lee": "[16] Lee et al. 2010, geometric SE(3)",
-    "lee-adaptive": "[17] Lee 2011, adaptive inertia (+ adaptive-mass backstepping)",
-    "logmap": "[22] log-map geometric, nominal model",
-    "adaptive": "ours (the paper's): backstepping + log map, adaptive m and J",
-}
+from policies import core as policies_core
+from policies import laws
+
+#: the controllers of Table 2 and their labels: the law registry (``policies.laws``)
+CONTROLLERS = tuple(law.name for law in laws.LAWS)
+METHOD = {law.name: law.reference for law in laws.LAWS}
+METHOD_LONG = {law.name: law.title for law in laws.LAWS}
 UNCERTAINTIES = ("none", "m", "J", "mJ")
 UNC_LABEL = {"none": "none", "m": "m", "J": "J", "mJ": "m, J"}
 HELIX_SCENARIO = {"none": "helix-nominal", "m": "helix-m", "J": "helix-J", "mJ": "helix-mJ"}
@@ -124,7 +122,9 @@ FINGERPRINT_MODULES = (
     "quad_env.params", "quad_env.so3", "quad_env.rng", "quad_env.dynamics", "quad_env.sensors",
     "quad_env.trajectories", "quad_env.scenarios", "quad_env.records", "quad_env.airframe",
     "quad_env.wind", "quad_env.envs.task", "quad_env.envs.core", "quad_env.envs.vector_env",
-    "policies.allocation", "policies.core", "policies.gains", "policies.geometric",
+    "quad_env.mixer", "quad_env.rigid_body", "quad_env.aero", "quad_env.plant",
+    "quad_env.envs.reset_kernel", "quad_env.envs.observe_kernel", "quad_env.envs.settings",
+    "policies.gains", "policies.geometric", *policies_core.KERNEL_MODULES,
     "evaluate.rollout", "evaluate.paper.plan", "evaluate.paper.run",
 )
 
@@ -158,9 +158,8 @@ def gains_for(spec: RunSpec):
 
 
 def run_key(spec: RunSpec, seed: int, fingerprint: str) -> str:
-    from policies import core
 
-    gains = gains_for(spec).pack({n: c for c, n in core.LAW_NAMES.items()}[spec.controller])
+    gains = gains_for(spec).pack(laws.get(spec.controller).code)
     cfg = dict(asdict(spec), seed=int(seed), gains=[float(x).hex() for x in gains],
                code=fingerprint, t_start=T_START)
     return hashlib.sha256(json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:24]
