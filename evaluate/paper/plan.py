@@ -158,7 +158,6 @@ def gains_for(spec: RunSpec):
 
 
 def run_key(spec: RunSpec, seed: int, fingerprint: str) -> str:
-
     gains = gains_for(spec).pack(laws.get(spec.controller).code)
     cfg = dict(asdict(spec), seed=int(seed), gains=[float(x).hex() for x in gains],
                code=fingerprint, t_start=T_START)
