@@ -33,11 +33,12 @@ still overrides it.
 
 from __future__ import annotations
 
+import inspect
 import os
 import time
 
 __all__ = ["MIN_VEHICLES_PER_THREAD", "PARALLEL_MIN_VEHICLES", "max_threads", "threads_for",
-           "free_cores", "configure", "run_parallel"]
+           "free_cores", "configure", "run_parallel", "row_kernels", "run_rows"]
 
 #: below this many vehicles per thread the fork/join of a parallel kernel is not worth it on a
 #: shared machine (one vehicle-step of the env kernel is ~2 us: 256 vehicles ~0.5 ms)
@@ -179,3 +180,61 @@ def run_parallel(n: int, kernel, *args):
         return kernel(*args)
     finally:
         _SET(prev)
+
+
+# ---- batched kernels from one row function ---------------------------------------------------
+#: the compile options of the generated kernels (those of every kernel of the package)
+_ROW_JIT = dict(cache=True, nogil=True, error_model="numpy")
+_ROW_LOOP = """def {name}({params}):
+    for i in {loop}({first}.shape[0]):
+        row(i, {params})
+"""
+
+
+def row_kernels(row, name: str):
+    """``(serial, parallel)``: the two batched kernels of one njit row function.
+
+    ``row(i, a, b, ...)`` computes vehicle ``i`` of the batch from the arrays ``a, b, ...``
+    (the first one's leading axis is the vehicle axis). Both kernels take ``(a, b, ...)``, the
+    row's own argument names, and call ``row`` for every ``i``: ``serial`` in a ``range`` loop,
+    ``parallel`` in a ``prange`` loop (``parallel=True``). One loop body serves both, so the
+    two agree bit for bit; ``run_rows`` picks one by the batch size.
+
+    The kernels are written as source text with the row's argument names (fixed arity, so a
+    parallel kernel's arguments stay separate arrays, which numba marks noalias) and carry the
+    row's module and source file, under the names ``name + "_serial"`` / ``name + "_parallel"``:
+    numba caches them (``cache=True``) beside that module's own kernels and recompiles them
+    when that file changes. Like any cached kernel they do not see edits of other modules'
+    kernels that they call (``find . -name '*.nb[ic]' -delete`` after such an edit).
+    """
+    import numba
+
+    py = row.py_func
+    params = list(inspect.signature(py).parameters)[1:]
+    if not params:
+        raise TypeError(f"row_kernels: {py.__qualname__} must take (i, array, ...)")
+    code0 = py.__code__
+    out = []
+    for kind, loop in (("serial", "range"), ("parallel", "numba.prange")):
+        qual = f"{name}_{kind}"
+        src = _ROW_LOOP.format(name=qual, params=", ".join(params), loop=loop, first=params[0])
+        glb = {"row": row, "numba": numba, "__builtins__": __builtins__}
+        exec(compile(src, code0.co_filename, "exec"), glb)  # noqa: S102 (generated loop)
+        fn = glb[qual]
+        fn.__code__ = fn.__code__.replace(co_firstlineno=code0.co_firstlineno)
+        fn.__module__ = py.__module__
+        fn.__qualname__ = qual
+        fn.__doc__ = (f"Batched ``{py.__name__}`` over the leading axis of ``{params[0]}`` "
+                      f"({kind}).")
+        out.append(numba.njit(parallel=kind == "parallel", **_ROW_JIT)(fn))
+    return tuple(out)
+
+
+def run_rows(serial, parallel, *args):
+    """Run one of a ``row_kernels`` pair over the batch ``args`` (vehicles along the first
+    argument's leading axis): ``serial`` below ``PARALLEL_MIN_VEHICLES`` vehicles, else
+    ``parallel`` on ``threads_for(n)`` threads."""
+    n = args[0].shape[0]
+    if n < PARALLEL_MIN_VEHICLES:
+        return serial(*args)
+    return run_parallel(n, parallel, *args)

@@ -1,5 +1,15 @@
-"""Argument checks shared by the parameter, wind, scenario and env records: a bad value is a
-``ValueError`` naming the argument, never a silent NaN. Imports nothing of the project."""
+"""Argument checks shared by the parameter, trajectory, sensor, wind, scenario and env records: a
+bad value is a ``ValueError`` naming the argument, never a silent NaN. Imports nothing of the
+project.
+
+``number``   one finite (or, with ``allow_inf``, infinite) number, with bounds
+``array``    an array of a given shape (a scalar broadcast with ``broadcast``), finite, with signs
+``vector``   ``array`` of shape ``(n,)``
+``shaped``   a float64 C-contiguous array of a given shape (kernel input; values not checked)
+``count``    an integer ``>= lo`` (``num_vehicles`` and the like)
+``counters`` non-negative integers as a uint64 ``(n,)`` array (a scalar is broadcast)
+``mask``     a bool ``(n,)`` array (all True for None)
+"""
 
 from __future__ import annotations
 
@@ -7,22 +17,96 @@ import math
 
 import numpy as np
 
-__all__ = ["number"]
+__all__ = ["number", "array", "vector", "shaped", "count", "counters", "mask"]
+
+_NUMBER_TYPES = (int, float, np.integer, np.floating)
 
 
 def number(name: str, value, *, lo: float | None = None, hi: float | None = None,
-           positive: bool = False) -> float:
-    """``value`` as a finite float, checked against ``lo <= value <= hi`` and, with
-    ``positive``, ``value > 0``; ``ValueError`` naming ``name`` otherwise (bools refused)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+           positive: bool = False, nonnegative: bool = False, allow_inf: bool = False) -> float:
+    """``value`` as a float, checked: finite (``allow_inf``: NaN refused, +-inf allowed),
+    ``lo <= value <= hi``, ``value > 0`` with ``positive``, ``value >= 0`` with ``nonnegative``;
+    ``ValueError`` naming ``name`` otherwise (bools and non-numbers refused)."""
+    if isinstance(value, bool) or not isinstance(value, _NUMBER_TYPES):
         raise ValueError(f"{name} must be a number, got {value!r}")
     v = float(value)
-    if not math.isfinite(v):
+    if math.isnan(v) or (not allow_inf and math.isinf(v)):
         raise ValueError(f"{name} must be finite, got {value!r}")
     if positive and v <= 0.0:
         raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonnegative and v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
     if lo is not None and v < lo:
         raise ValueError(f"{name} must be >= {lo:g}, got {value!r}")
     if hi is not None and v > hi:
         raise ValueError(f"{name} must be <= {hi:g}, got {value!r}")
     return v
+
+
+def array(name: str, value, shape: tuple, *, broadcast: bool = False, positive: bool = False,
+          nonnegative: bool = False, allow_inf: bool = False) -> np.ndarray:
+    """``value`` as a new float64 array of ``shape`` (with ``broadcast``, a scalar or anything
+    that broadcasts to it), checked: finite (``allow_inf``: no NaN), ``> 0`` with ``positive``,
+    ``>= 0`` with ``nonnegative``; ``ValueError`` naming ``name`` otherwise."""
+    shape = tuple(shape)
+    what = (f"{'a number or ' if broadcast else ''}an array of shape {shape}" if len(shape) != 1
+            else f"{'a number or ' if broadcast else ''}{shape[0]} numbers")
+    try:
+        a = np.array(value, dtype=np.float64, copy=True)
+        if broadcast:
+            a = np.array(np.broadcast_to(a, shape))
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {what}, got {value!r}") from None
+    if a.shape != shape:
+        raise ValueError(f"{name} must be {what}, got shape {a.shape}")
+    if np.any(np.isnan(a)) or (not allow_inf and not np.all(np.isfinite(a))):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and np.any(a <= 0):
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonnegative and np.any(a < 0):
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return a
+
+
+def vector(name: str, value, n: int = 3, **checks) -> np.ndarray:
+    """``array(name, value, (n,), **checks)``."""
+    return array(name, value, (n,), **checks)
+
+
+def shaped(name: str, x, shape: tuple) -> np.ndarray:
+    """``x`` as a float64 C-contiguous array (no copy when it is one) of exactly ``shape``."""
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    if a.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got {a.shape}")
+    return a
+
+
+def count(name: str, n, lo: int = 1) -> int:
+    """``n`` as an int ``>= lo`` (bools refused)."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < lo:
+        raise ValueError(f"{name} must be an integer >= {lo}, got {n!r}")
+    return int(n)
+
+
+def counters(name: str, x, n: int) -> np.ndarray:
+    """``x`` (integers >= 0, a scalar broadcast) as a C-contiguous uint64 ``(n,)`` array."""
+    a = np.asarray(x)
+    if a.dtype != np.uint64:
+        if a.dtype.kind not in "iu" or (a.size and a.min() < 0):
+            raise ValueError(f"{name} must hold integers >= 0, got dtype {a.dtype}")
+        a = a.astype(np.uint64)
+    if a.ndim == 0:
+        a = np.full(n, a, dtype=np.uint64)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+    return np.ascontiguousarray(a)
+
+
+def mask(value, n: int, name: str = "mask") -> np.ndarray:
+    """``value`` as a bool ``(n,)`` array; None is all True."""
+    if value is None:
+        return np.ones(n, dtype=bool)
+    m = np.asarray(value)
+    if m.dtype != np.bool_ or m.shape != (n,):
+        raise ValueError(f"{name} must be a bool array of shape ({n},), got {m.dtype} {m.shape}")
+    return m
