@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from quad_env import validate
+
 __all__ = ["QuadrotorParams", "quad_x_geometry", "AERO_FIELDS", "CRAZYFLIE_AERO", "MAMBO_AERO"]
 
 #: The aerodynamic coefficients (RotorPy's names; ``docs/AERODYNAMICS.md``), all 0 by default.
@@ -137,21 +139,21 @@ class QuadrotorParams:
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
-        _positive("mass", self.mass)
-        _positive("gravity", self.gravity)
-        _positive("arm_length", self.arm_length)
-        _positive("k_f", self.k_f)
-        _nonnegative("k_tau", self.k_tau)
-        _nonnegative("rotor_speed_min", self.rotor_speed_min)
-        _positive("rotor_speed_max", self.rotor_speed_max)
-        _nonnegative("motor_time_constant", self.motor_time_constant)
-        _nonnegative("rotor_radius", self.rotor_radius)
+        validate.number("mass", self.mass, positive=True)
+        validate.number("gravity", self.gravity, positive=True)
+        validate.number("arm_length", self.arm_length, positive=True)
+        validate.number("k_f", self.k_f, positive=True)
+        validate.number("k_tau", self.k_tau, nonnegative=True)
+        validate.number("rotor_speed_min", self.rotor_speed_min, nonnegative=True)
+        validate.number("rotor_speed_max", self.rotor_speed_max, positive=True)
+        validate.number("motor_time_constant", self.motor_time_constant, nonnegative=True)
+        validate.number("rotor_radius", self.rotor_radius, nonnegative=True)
         for name in AERO_FIELDS:
-            _nonnegative(name, getattr(self, name))
+            validate.number(name, getattr(self, name), nonnegative=True)
         if not isinstance(self.ground_effect, (bool, np.bool_)):
             raise ValueError(f"ground_effect must be a bool, got {self.ground_effect!r}")
         set_("ground_effect", bool(self.ground_effect))
-        _positive("ground_effect_max_ratio", self.ground_effect_max_ratio)
+        validate.number("ground_effect_max_ratio", self.ground_effect_max_ratio, positive=True)
         if not self.ground_effect_max_ratio > 1.0:
             raise ValueError(f"ground_effect_max_ratio must be > 1, got "
                              f"{self.ground_effect_max_ratio!r}")
@@ -317,32 +319,28 @@ class QuadrotorParams:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, QuadrotorParams):
             return NotImplemented
-        for f in dataclasses.fields(self):
-            a, b = getattr(self, f.name), getattr(other, f.name)
-            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-                if not np.array_equal(a, b):
-                    return False
-            elif a != b:
-                return False
-        return True
+        return fields_equal(self, other)
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def fields_equal(a, b) -> bool:
+    """Field-by-field equality of two dataclass instances whose fields may hold numpy arrays
+    (arrays compared with ``np.array_equal``)."""
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            if not np.array_equal(x, y):
+                return False
+        elif x != y:
+            return False
+    return True
 
 
 def ground_effect_min_height(rotor_radius: float, max_ratio: float) -> float:
     """Height (m) at which ``1 / (1 - (R / 4 z)^2)`` reaches ``max_ratio``; the ground
     effect holds that ratio below it."""
     return rotor_radius / (4.0 * math.sqrt(1.0 - 1.0 / max_ratio))
-
-
-def _positive(name: str, value) -> None:
-    if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-
-
-def _nonnegative(name: str, value) -> None:
-    if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value) or value < 0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
 def validate_inertia(inertia, name: str = "inertia") -> np.ndarray:
