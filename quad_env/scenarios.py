@@ -28,7 +28,6 @@ told about events: they start from the nominal values and must adapt.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 
 import numpy as np

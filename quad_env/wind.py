@@ -51,6 +51,7 @@ import numba as nb
 import numpy as np
 
 from quad_env import rng
+from quad_env import validate
 from quad_env.validate import number as _num
 
 __all__ = [
@@ -88,13 +89,7 @@ _C_E, _C_HE, _C_Q00, _C_Q10, _C_Q11, _C_Y1, _C_Y2, _C_P00, _C_P10, _C_P11 = (
 # Components
 # ---------------------------------------------------------------------------------------------
 def _vec3(name: str, value) -> tuple:
-    try:
-        a = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,))
-    except (ValueError, TypeError):
-        raise ValueError(f"{name} must be 3 numbers, got {value!r}") from None
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return tuple(float(v) for v in a)
+    return tuple(float(v) for v in validate.vector(name, value, 3, broadcast=True))
 
 
 @dataclass(frozen=True)

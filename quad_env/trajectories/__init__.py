@@ -54,6 +54,8 @@ bit.
 
 from __future__ import annotations
 
+# the public names, and the underscore names other modules import, from their new modules
+# ruff: noqa: F401
 from quad_env.trajectories.base import (
     CODE_FIGURE8, CODE_FLIP, CODE_HELIX, CODE_HOVER, CODE_RANDOM_SMOOTH, REF_ACC, REF_ATT_MODE,
     REF_JERK, REF_POS, REF_RD, REF_SNAP, REF_VEL, REF_WD, REF_WD_DOT, REF_YAW, REF_YAW_ACC,

@@ -141,7 +141,7 @@ class Trajectory:
 
         code, coeffs = self.encode()
         out = np.empty((tt.shape[0], TRAJ_OUT))
-        _eval_many(np.int64(code), coeffs, tt, out)
+        _eval_many(tt, np.int64(code), coeffs, out)
         return out
 
     def evaluate(self, t) -> TrajectorySample:

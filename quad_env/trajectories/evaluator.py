@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from quad_env import threads
+from quad_env.threads import row_kernels, run_rows
 from quad_env.trajectories.base import (_JIT, _RD, CODE_FIGURE8, CODE_FLIP, CODE_HELIX,
                                         CODE_HOVER, CODE_RANDOM_SMOOTH, TRAJ_OUT, TRAJ_PARAMS)
 from quad_env.trajectories.figure8 import _eval_figure8
@@ -55,9 +55,12 @@ def eval_traj_into(code, coeffs, t, out):
 
 
 @nb.njit(**_JIT)
-def _eval_many(code, coeffs, t, out):
-    for i in range(t.shape[0]):
-        eval_traj_into(code, coeffs, t[i], out[i])
+def _eval_time_row(i, t, code, coeffs, out):
+    eval_traj_into(code, coeffs, t[i], out[i])
+
+
+#: one trajectory at the times ``t`` (``Trajectory.evaluate``; serial: one vehicle)
+_eval_many = row_kernels(_eval_time_row, "eval_times")[0]
 
 
 @nb.njit(**_JIT)
@@ -65,16 +68,16 @@ def _eval_row(i, codes, coeffs, t, out):
     eval_traj_into(codes[i], coeffs[i], t[i], out[i])
 
 
-_eval_serial, _eval_parallel = threads.row_kernels(_eval_row, "eval_traj_batch")
+_eval_serial, _eval_parallel = row_kernels(_eval_row, "eval_traj_batch")
 
 
 def eval_traj_batch(codes, coeffs, t, out):
     """Evaluate ``N`` encoded trajectories, row ``i`` at its own time ``t[i]``.
 
-    Each row is independent (a serial loop below ``threads.PARALLEL_MIN_VEHICLES`` rows, else
-    ``prange``), so the result does not depend on the thread count and row ``i`` equals
-    ``eval_traj_into(codes[i], coeffs[i], t[i], out[i])`` bit for bit.
-    Allocates nothing.
+    Each row is independent (a serial loop below ``quad_env.threads.PARALLEL_MIN_VEHICLES``
+    rows, else ``prange``), so the result does not depend on the thread count and row ``i``
+    equals ``eval_traj_into(codes[i], coeffs[i], t[i], out[i])`` bit for bit. Allocates
+    nothing.
 
     Args:
         codes: (N,) int64 trajectory kinds.
@@ -90,4 +93,4 @@ def eval_traj_batch(codes, coeffs, t, out):
         raise ValueError("eval_traj_batch: codes, coeffs, t and out need the same length N")
     if coeffs.shape[1] < TRAJ_PARAMS or out.shape[1] < TRAJ_OUT:
         raise ValueError("eval_traj_batch: coeffs must be (N, TRAJ_PARAMS), out (N, TRAJ_OUT)")
-    threads.run_rows(_eval_serial, _eval_parallel, codes, coeffs, t, out)
+    run_rows(_eval_serial, _eval_parallel, codes, coeffs, t, out)

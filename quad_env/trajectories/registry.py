@@ -15,8 +15,7 @@ from quad_env.trajectories.flip import Flip
 from quad_env.trajectories.helix import EllipticalHelix
 from quad_env.trajectories.hover import Hover
 from quad_env.trajectories.random_smooth import RandomSmooth
-from quad_env.trajectories.sampler import (_sample_parallel, _sample_serial,
-                                           sample_random_smooth_into)
+from quad_env.trajectories.sampler import _sample_parallel, _sample_serial
 
 __all__ = ["decode", "make_trajectory", "trajectory_names", "warmup"]
 
