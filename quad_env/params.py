@@ -190,7 +190,7 @@ class QuadrotorParams:
     def mambo(cls, aero: bool = False, **overrides) -> "QuadrotorParams":
         """Parrot Mambo, the paper's airframe (MathWorks' Quadcopter Project; eqs. sheet s. 8).
         ``aero=True`` adds the estimated coefficients ``MAMBO_AERO``."""
-        values = dict(
+        return cls._preset(aero, MAMBO_AERO, overrides,
             name="mambo",
             mass=0.063,
             inertia=np.diag([5.82857e-5, 7.16914e-5, 1.0e-4]),
@@ -203,16 +203,12 @@ class QuadrotorParams:
             motor_time_constant=0.0,
             rotor_radius=0.033,
         )
-        if aero:
-            values.update(MAMBO_AERO)
-        values.update(overrides)
-        return cls(**values)
 
     @classmethod
     def crazyflie(cls, aero: bool = False, **overrides) -> "QuadrotorParams":
         """Bitcraze Crazyflie 2.x (Förster 2015 system identification; 21.7k rpm maximum).
         ``aero=True`` adds RotorPy's published coefficients ``CRAZYFLIE_AERO``."""
-        values = dict(
+        return cls._preset(aero, CRAZYFLIE_AERO, overrides,
             name="crazyflie",
             mass=0.027,
             inertia=np.diag([1.4e-5, 1.4e-5, 2.17e-5]),
@@ -225,8 +221,14 @@ class QuadrotorParams:
             motor_time_constant=0.03,
             rotor_radius=0.0231,
         )
+
+    @classmethod
+    def _preset(cls, aero: bool, aero_values: dict, overrides: dict,
+                **values) -> "QuadrotorParams":
+        """An airframe from its ``values``, its aerodynamic set when ``aero``, then
+        ``overrides``."""
         if aero:
-            values.update(CRAZYFLIE_AERO)
+            values.update(aero_values)
         values.update(overrides)
         return cls(**values)
 

@@ -49,6 +49,30 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 # Scalar kernels (one rotation), used by the plant and controllers inside their own loops.
 # --------------------------------------------------------------------------------------------
 @nb.njit(**_JIT)
+def _off_diagonal_into(a, b, p0, p1, p2, out):
+    """The off-diagonal entries of ``a hat(phi) + b phi phi^T`` into the 3x3 ``out`` (the form
+    of ``exp`` and ``J_l``, eqs. 9 and 14)."""
+    out[0, 1] = -a * p2 + b * p0 * p1
+    out[1, 0] = a * p2 + b * p0 * p1
+    out[0, 2] = a * p1 + b * p0 * p2
+    out[2, 0] = -a * p1 + b * p0 * p2
+    out[1, 2] = -a * p0 + b * p1 * p2
+    out[2, 1] = a * p0 + b * p1 * p2
+
+
+@nb.njit(**_JIT)
+def mul_right_inplace(A, B):
+    """``A <- A B`` for 3x3 ``A``, ``B`` (``B`` must not alias ``A``), row by row: row ``i``
+    of the product needs only row ``i`` of ``A``."""
+    for i in range(3):
+        a0 = A[i, 0]
+        a1 = A[i, 1]
+        a2 = A[i, 2]
+        for j in range(3):
+            A[i, j] = a0 * B[0, j] + a1 * B[1, j] + a2 * B[2, j]
+
+
+@nb.njit(**_JIT)
 def exp_into(p0: float, p1: float, p2: float, out: np.ndarray) -> None:
     """Write ``exp(hat(phi))`` into the 3x3 ``out`` (Rodrigues, series near zero)."""
     t2 = p0 * p0 + p1 * p1 + p2 * p2
@@ -62,12 +86,7 @@ def exp_into(p0: float, p1: float, p2: float, out: np.ndarray) -> None:
     out[0, 0] = 1.0 - b * (p1 * p1 + p2 * p2)
     out[1, 1] = 1.0 - b * (p0 * p0 + p2 * p2)
     out[2, 2] = 1.0 - b * (p0 * p0 + p1 * p1)
-    out[0, 1] = -a * p2 + b * p0 * p1
-    out[1, 0] = a * p2 + b * p0 * p1
-    out[0, 2] = a * p1 + b * p0 * p2
-    out[2, 0] = -a * p1 + b * p0 * p2
-    out[1, 2] = -a * p0 + b * p1 * p2
-    out[2, 1] = a * p0 + b * p1 * p2
+    _off_diagonal_into(a, b, p0, p1, p2, out)
 
 
 @nb.njit(**_JIT)
@@ -154,12 +173,7 @@ def jacobian_into(p0: float, p1: float, p2: float, inverse: bool, out: np.ndarra
     out[0, 0] = 1.0 + B * (p0 * p0 - t2)
     out[1, 1] = 1.0 + B * (p1 * p1 - t2)
     out[2, 2] = 1.0 + B * (p2 * p2 - t2)
-    out[0, 1] = -A * p2 + B * p0 * p1
-    out[1, 0] = A * p2 + B * p0 * p1
-    out[0, 2] = A * p1 + B * p0 * p2
-    out[2, 0] = -A * p1 + B * p0 * p2
-    out[1, 2] = -A * p0 + B * p1 * p2
-    out[2, 1] = A * p0 + B * p1 * p2
+    _off_diagonal_into(A, B, p0, p1, p2, out)
 
 
 @nb.njit(inline="always", **_JIT)

@@ -15,7 +15,7 @@ from quad_env import threads, validate
 from quad_env.records import (CF_ACCEL_GAIN, CF_ACCEL_GATE, CF_BIAS_GAIN, CF_BIAS_LIMIT, CF_DT,
                               CF_GRAVITY, CF_HEADING_GAIN, CF_NPARAM)
 from quad_env.sensors.common import _JIT, _scalar
-from quad_env.so3 import exp_into, orthonormalize_into
+from quad_env.so3 import exp_into, mul_right_inplace, orthonormalize_into
 
 __all__ = ["ComplementaryFilter", "cf_update_into", "cf_update_batch", "pose_cf_update_into"]
 
@@ -24,12 +24,14 @@ __all__ = ["ComplementaryFilter", "cf_update_into", "cf_update_batch", "pose_cf_
 def _rotate_right_inplace(R, p0, p1, p2, work):
     """``R <- R exp(hat(p))`` (``work``: 3x3 scratch)."""
     exp_into(p0, p1, p2, work)
-    for i in range(3):
-        r0 = R[i, 0]
-        r1 = R[i, 1]
-        r2 = R[i, 2]
-        for j in range(3):
-            R[i, j] = r0 * work[0, j] + r1 * work[1, j] + r2 * work[2, j]
+    mul_right_inplace(R, work)
+
+
+@nb.njit(**_JIT)
+def _gyro_predict(R_hat, b_hat, gyro, dt, work):
+    """The gyro step of both filters: ``R_hat <- R_hat exp(hat((gyro - b_hat) dt))``."""
+    _rotate_right_inplace(R_hat, (gyro[0] - b_hat[0]) * dt, (gyro[1] - b_hat[1]) * dt,
+                          (gyro[2] - b_hat[2]) * dt, work)
 
 
 @nb.njit(**_JIT)
@@ -95,17 +97,11 @@ def cf_update_into(R_hat, b_hat, gyro, accel, heading, use_heading, propagate, p
     5. ``b_hat <- clip(b_hat - k_i (e_a + e_h) dt, -bias_limit, bias_limit)`` (Mahony's integral
        term; per axis the error obeys ``s^2 + k s + k_i``, critically damped at ``k_i = k^2/4``).
     """
-    dt = prm[CF_DT]
-    ka = prm[CF_ACCEL_GAIN]
-    kh = prm[CF_HEADING_GAIN]
-    ki = prm[CF_BIAS_GAIN]
-    gate = prm[CF_ACCEL_GATE]
-    g = prm[CF_GRAVITY]
-    blim = prm[CF_BIAS_LIMIT]
+    dt, ka, kh, ki = prm[CF_DT], prm[CF_ACCEL_GAIN], prm[CF_HEADING_GAIN], prm[CF_BIAS_GAIN]
+    gate, g, blim = prm[CF_ACCEL_GATE], prm[CF_GRAVITY], prm[CF_BIAS_LIMIT]
 
     if propagate:
-        _rotate_right_inplace(R_hat, (gyro[0] - b_hat[0]) * dt, (gyro[1] - b_hat[1]) * dt,
-                              (gyro[2] - b_hat[2]) * dt, work)
+        _gyro_predict(R_hat, b_hat, gyro, dt, work)
 
     dh0 = R_hat[2, 0]
     dh1 = R_hat[2, 1]
@@ -180,13 +176,9 @@ def pose_cf_update_into(R_hat, b_hat, gyro, R_meas, propagate, prm, work):
     bias error obey ``d'' + k_p d' + k_i d = 0`` (critically damped at ``k_i = k_p^2/4``);
     ``V = (1 - cos theta) + |b - b_hat|^2 / (2 k_i)`` is non-increasing in continuous time.
     """
-    dt = prm[CF_DT]
-    kp = prm[CF_HEADING_GAIN]
-    ki = prm[CF_BIAS_GAIN]
-    blim = prm[CF_BIAS_LIMIT]
+    dt, kp, ki, blim = prm[CF_DT], prm[CF_HEADING_GAIN], prm[CF_BIAS_GAIN], prm[CF_BIAS_LIMIT]
     if propagate:
-        _rotate_right_inplace(R_hat, (gyro[0] - b_hat[0]) * dt, (gyro[1] - b_hat[1]) * dt,
-                              (gyro[2] - b_hat[2]) * dt, work)
+        _gyro_predict(R_hat, b_hat, gyro, dt, work)
     # E = R_hat^T R_meas
     for i in range(3):
         for j in range(3):

@@ -15,7 +15,7 @@ from quad_env import rng, threads, validate
 from quad_env.records import POSE_ATTITUDE_STD, POSE_POSITION_STD, POSE_VELOCITY_STD
 from quad_env.rng import STREAM_POSE
 from quad_env.sensors.common import _JIT, _ArrayDataclassEq, _configs, _vec3
-from quad_env.so3 import exp_into
+from quad_env.so3 import exp_into, mul_right_inplace
 
 __all__ = ["PoseSensorConfig", "PoseSensor", "pose_measure_into", "pose_measure_batch"]
 
@@ -68,13 +68,7 @@ def pose_measure_into(
         if s2 > 0.0:
             n2 = s2 * rng.normal(seed, episode, step, STREAM_POSE + POSE_K_ATTITUDE + 2)
         exp_into(n0, n1, n2, R_out)
-        # R_out <- R_out @ rotation, row by row (row i of the product needs only row i of R_out)
-        for i in range(3):
-            e0 = R_out[i, 0]
-            e1 = R_out[i, 1]
-            e2 = R_out[i, 2]
-            for j in range(3):
-                R_out[i, j] = e0 * rotation[0, j] + e1 * rotation[1, j] + e2 * rotation[2, j]
+        mul_right_inplace(R_out, rotation)  # R_out <- exp(hat(n)) R
     else:
         for i in range(3):
             for j in range(3):

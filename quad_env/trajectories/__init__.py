@@ -71,7 +71,8 @@ from quad_env.trajectories.random_smooth import (
     DEFAULT_EXTENT, DEFAULT_INTENSITY_MIN, DEFAULT_OMEGA_MAX, DEFAULT_OMEGA_MIN, DEFAULT_YAW_MAX,
     DEFAULT_YAW_RATE_MAX, RandomSmooth,
 )
-from quad_env.trajectories.registry import decode, make_trajectory, trajectory_names, warmup
+from quad_env.trajectories.registry import (FAMILIES, decode, make_trajectory, trajectory_names,
+                                            warmup)
 from quad_env.trajectories.sampler import (_check_random_config, _random_smooth_row,
                                            sample_random_smooth_into)
 

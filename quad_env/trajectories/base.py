@@ -22,18 +22,11 @@ _JIT = dict(cache=True, nogil=True, error_model="numpy")
 # --------------------------------------------------------------------------------------------
 # Layout of one reference sample (quad_env.records.REFERENCE)
 # --------------------------------------------------------------------------------------------
-REF_POS = REFERENCE.slice("position")
-REF_VEL = REFERENCE.slice("velocity")
-REF_ACC = REFERENCE.slice("acceleration")
-REF_JERK = REFERENCE.slice("jerk")
-REF_SNAP = REFERENCE.slice("snap")
-REF_YAW = REFERENCE.offset("yaw")
-REF_YAW_RATE = REFERENCE.offset("yaw_rate")
-REF_YAW_ACC = REFERENCE.offset("yaw_acc")
-REF_ATT_MODE = REFERENCE.offset("attitude_mode")
-REF_RD = REFERENCE.slice("att_rotation")
-REF_WD = REFERENCE.slice("att_rates")
-REF_WD_DOT = REFERENCE.slice("att_acc")
+REF_POS, REF_VEL, REF_ACC, REF_JERK, REF_SNAP, REF_RD, REF_WD, REF_WD_DOT = (
+    REFERENCE.slice(name) for name in ("position", "velocity", "acceleration", "jerk", "snap",
+                                       "att_rotation", "att_rates", "att_acc"))
+REF_YAW, REF_YAW_RATE, REF_YAW_ACC, REF_ATT_MODE = REFERENCE.offsets("yaw", "yaw_rate",
+                                                                     "yaw_acc", "attitude_mode")
 
 # integer offsets for the compiled code (numba does not take slice globals)
 (_POS, _VEL, _ACC, _JERK, _SNAP, _YAW, _YAW_RATE, _YAW_ACC, _MODE, _RD, _WD,
@@ -117,6 +110,13 @@ class Trajectory:
     """
 
     code: ClassVar[int] = 0
+    #: the family's name in ``make_trajectory``
+    name: ClassVar[str] = ""
+
+    @classmethod
+    def make(cls, **kw) -> "Trajectory":
+        """The trajectory ``make_trajectory(cls.name, **kw)`` builds: ``cls(**kw)``."""
+        return cls(**kw)
 
     def encode(self) -> tuple[int, np.ndarray]:
         """``(code, coeffs)``: the kind and its (TRAJ_PARAMS,) float64 coefficients."""
@@ -148,6 +148,20 @@ class Trajectory:
         """Reference at times ``t`` (s; scalar or 1-D array): a ``TrajectorySample`` whose
         arrays have a leading time axis (length 1 for a scalar ``t``)."""
         return TrajectorySample.from_packed(self.evaluate_packed(t))
+
+
+def _check_fields(obj, *, vectors=(), finite=(), nonnegative=(), positive=()) -> None:
+    """Validate the named fields of a frozen trajectory dataclass and store them as plain
+    floats (``vectors``: tuples of 3 finite floats); ``ValueError`` naming the field."""
+    set_ = lambda k, v: object.__setattr__(obj, k, v)  # noqa: E731 (frozen dataclass)
+    for name in vectors:
+        set_(name, _vec(name, getattr(obj, name)))
+    for name in finite:
+        set_(name, _finite(name, getattr(obj, name)))
+    for name in nonnegative:
+        set_(name, _finite(name, getattr(obj, name), nonnegative=True))
+    for name in positive:
+        set_(name, _finite(name, getattr(obj, name), positive=True))
 
 
 def _coeffs(*values) -> np.ndarray:

@@ -10,8 +10,8 @@ from typing import ClassVar
 import numba as nb
 import numpy as np
 
-from quad_env.trajectories.base import (_JIT, _POS, _YAW, CODE_FIGURE8, Trajectory, _coeffs,
-                                        _finite, _vec)
+from quad_env.trajectories.base import (_JIT, _POS, _YAW, CODE_FIGURE8, Trajectory, _check_fields,
+                                        _coeffs)
 from quad_env.trajectories.harmonics import _add_cos, _add_sin
 
 __all__ = ["Figure8"]
@@ -64,13 +64,11 @@ class Figure8(Trajectory):
     frequency_y: float = 0.7
     yaw: float = 0.0
     code: ClassVar[int] = CODE_FIGURE8
+    name: ClassVar[str] = "figure8"
 
     def __post_init__(self) -> None:
-        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
-        s("start_time", _finite("start_time", self.start_time, nonnegative=True))
-        s("center", _vec("center", self.center))
-        for name in ("amplitude_x", "amplitude_y", "frequency_x", "frequency_y", "yaw"):
-            s(name, _finite(name, getattr(self, name)))
+        _check_fields(self, nonnegative=("start_time",), vectors=("center",),
+                      finite=("amplitude_x", "amplitude_y", "frequency_x", "frequency_y", "yaw"))
 
     @property
     def duration_hint(self) -> float | None:

@@ -12,7 +12,7 @@ import numba as nb
 import numpy as np
 
 from quad_env.trajectories.base import (_JIT, _MODE, _POS, _RD, _WD, _YAW, CODE_FLIP, Trajectory,
-                                        _coeffs, _finite, _vec)
+                                        _check_fields, _coeffs, _vec)
 
 __all__ = ["Flip"]
 
@@ -104,21 +104,18 @@ class Flip(Trajectory):
     final_position: tuple = (0.0, 0.0, -2.0)
     yaw: float = 0.0
     code: ClassVar[int] = CODE_FLIP
+    name: ClassVar[str] = "flip"
 
     def __post_init__(self) -> None:
-        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
-        s("hover_position", _vec("hover_position", self.hover_position))
-        s("flip_start", _finite("flip_start", self.flip_start, nonnegative=True))
-        s("flip_duration", _finite("flip_duration", self.flip_duration, positive=True))
+        _check_fields(self, vectors=("hover_position", "final_position"), finite=("yaw",),
+                      nonnegative=("flip_start",), positive=("flip_duration",))
         a = np.array(_vec("axis", self.axis))
         n = float(np.linalg.norm(a))
         if n == 0.0:
             raise ValueError("axis must be a nonzero 3-vector")
         if abs(n - 1.0) > 1e-15:
             a = a / n
-        s("axis", tuple(float(x) for x in a))
-        s("final_position", _vec("final_position", self.final_position))
-        s("yaw", _finite("yaw", self.yaw))
+        object.__setattr__(self, "axis", tuple(float(x) for x in a))
 
     @property
     def rate(self) -> float:

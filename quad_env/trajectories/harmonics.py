@@ -11,29 +11,32 @@ from quad_env.trajectories.base import _ACC, _JIT, _JERK, _POS, _SNAP, _VEL
 
 
 @nb.njit(**_JIT)
+def _add_harmonic(out, axis, a, w, value, d0, d1):
+    """Add ``a f(w s)`` and its first four derivatives to position axis ``axis``, where
+    ``f(w s) = value`` and, with respect to ``s``, ``f^(1) = w d1``, ``f^(2) = -w^2 d0``,
+    ``f^(3) = -w^3 d1``, ``f^(4) = w^4 d0`` (``(d0, d1)`` = ``(sin, cos)`` for a sine,
+    ``(cos, -sin)`` for a cosine, ``(-cos, sin)`` for ``1 - cos``; negating a factor is exact,
+    so each term is bit for bit the one written out per harmonic)."""
+    w2 = w * w
+    out[_POS + axis] += a * value
+    out[_VEL + axis] += a * w * d1
+    out[_ACC + axis] -= a * w2 * d0
+    out[_JERK + axis] -= a * w2 * w * d1
+    out[_SNAP + axis] += a * w2 * w2 * d0
+
+
+@nb.njit(**_JIT)
 def _add_sin(out, axis, a, w, s):
     """Add ``a sin(w s)`` and its first four derivatives to position axis ``axis``."""
     sn = math.sin(w * s)
-    cs = math.cos(w * s)
-    w2 = w * w
-    out[_POS + axis] += a * sn
-    out[_VEL + axis] += a * w * cs
-    out[_ACC + axis] -= a * w2 * sn
-    out[_JERK + axis] -= a * w2 * w * cs
-    out[_SNAP + axis] += a * w2 * w2 * sn
+    _add_harmonic(out, axis, a, w, sn, sn, math.cos(w * s))
 
 
 @nb.njit(**_JIT)
 def _add_cos(out, axis, a, w, s):
     """Add ``a cos(w s)`` and its first four derivatives to position axis ``axis``."""
-    sn = math.sin(w * s)
     cs = math.cos(w * s)
-    w2 = w * w
-    out[_POS + axis] += a * cs
-    out[_VEL + axis] -= a * w * sn
-    out[_ACC + axis] -= a * w2 * cs
-    out[_JERK + axis] += a * w2 * w * sn
-    out[_SNAP + axis] += a * w2 * w2 * cs
+    _add_harmonic(out, axis, a, w, cs, cs, -math.sin(w * s))
 
 
 @nb.njit(**_JIT)
@@ -42,12 +45,5 @@ def _add_one_minus_cos(out, axis, a, w, s):
 
     Written as ``a (1 - cos)`` rather than ``a - a cos`` so the value is exactly 0 at s = 0.
     """
-    sn = math.sin(w * s)
     cs = math.cos(w * s)
-    w2 = w * w
-    out[_POS + axis] += a * (1.0 - cs)
-    out[_VEL + axis] += a * w * sn
-    out[_ACC + axis] += a * w2 * cs
-    out[_JERK + axis] -= a * w2 * w * sn
-    out[_SNAP + axis] -= a * w2 * w2 * cs
-
+    _add_harmonic(out, axis, a, w, 1.0 - cs, -cs, math.sin(w * s))

@@ -12,7 +12,7 @@ import numba as nb
 import numpy as np
 
 from quad_env.trajectories.base import (_JIT, _POS, _VEL, _YAW, _YAW_ACC, _YAW_RATE, CODE_HELIX,
-                                        Trajectory, _coeffs, _finite, _vec)
+                                        Trajectory, _check_fields, _coeffs)
 from quad_env.trajectories.harmonics import _add_cos, _add_sin
 
 __all__ = ["EllipticalHelix"]
@@ -76,14 +76,12 @@ class EllipticalHelix(Trajectory):
     yaw_amplitude: float = 1.0
     yaw_frequency: float = 0.3
     code: ClassVar[int] = CODE_HELIX
+    name: ClassVar[str] = "helix"
 
     def __post_init__(self) -> None:
-        s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
-        s("start_time", _finite("start_time", self.start_time, nonnegative=True))
-        s("center", _vec("center", self.center))
-        for name in ("forward_speed", "amplitude_y", "amplitude_z", "angular_frequency",
-                     "yaw_amplitude", "yaw_frequency"):
-            s(name, _finite(name, getattr(self, name)))
+        _check_fields(self, nonnegative=("start_time",), vectors=("center",),
+                      finite=("forward_speed", "amplitude_y", "amplitude_z", "angular_frequency",
+                              "yaw_amplitude", "yaw_frequency"))
 
     def encode(self) -> tuple[int, np.ndarray]:
         return self.code, _coeffs(

@@ -8,8 +8,8 @@ from typing import ClassVar
 import numba as nb
 import numpy as np
 
-from quad_env.trajectories.base import (_JIT, _POS, _YAW, CODE_HOVER, Trajectory, _coeffs,
-                                        _finite, _vec)
+from quad_env.trajectories.base import (_JIT, _POS, _YAW, CODE_HOVER, Trajectory, _check_fields,
+                                        _coeffs)
 
 __all__ = ["Hover"]
 
@@ -35,10 +35,10 @@ class Hover(Trajectory):
     position: tuple = (0.0, 0.0, -4.0)
     yaw: float = 0.0
     code: ClassVar[int] = CODE_HOVER
+    name: ClassVar[str] = "hover"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "position", _vec("position", self.position))
-        object.__setattr__(self, "yaw", _finite("yaw", self.yaw))
+        _check_fields(self, vectors=("position",), finite=("yaw",))
 
     def encode(self) -> tuple[int, np.ndarray]:
         return self.code, _coeffs(self.position, self.yaw)

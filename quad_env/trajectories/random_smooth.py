@@ -15,7 +15,8 @@ import numpy as np
 
 from quad_env import rng
 from quad_env.trajectories.base import (_JIT, _POS, _YAW, _YAW_ACC, _YAW_RATE, CODE_RANDOM_SMOOTH,
-                                        TRAJ_PARAMS, Trajectory, _coeffs, _finite, _mat, _vec)
+                                        TRAJ_PARAMS, Trajectory, _check_fields, _coeffs,
+                                        _finite, _mat, _vec)
 from quad_env.trajectories.harmonics import _add_one_minus_cos
 
 __all__ = ["RandomSmooth", "DEFAULT_EXTENT", "DEFAULT_OMEGA_MIN", "DEFAULT_OMEGA_MAX",
@@ -98,12 +99,11 @@ class RandomSmooth(Trajectory):
     yaw_amplitudes: tuple = (0.0, 0.0)
     yaw_frequencies: tuple = (1.0, 1.0)
     code: ClassVar[int] = CODE_RANDOM_SMOOTH
+    name: ClassVar[str] = "random"
 
     def __post_init__(self) -> None:
+        _check_fields(self, vectors=("position",), finite=("yaw", "start_time"))
         s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
-        s("position", _vec("position", self.position))
-        s("yaw", _finite("yaw", self.yaw))
-        s("start_time", _finite("start_time", self.start_time))
         s("amplitudes", _mat("amplitudes", self.amplitudes, (3, _RS_K)))
         s("frequencies", _mat("frequencies", self.frequencies, (3, _RS_K)))
         s("yaw_amplitudes", _vec("yaw_amplitudes", self.yaw_amplitudes, _RS_KY))
@@ -126,6 +126,11 @@ class RandomSmooth(Trajectory):
             yaw_amplitudes=tuple(c[_RS_YAMP:_RS_YFREQ]),
             yaw_frequencies=tuple(c[_RS_YFREQ:_RS_END]),
         )
+
+    @classmethod
+    def make(cls, seed: int = 0, episode: int = 0, **kw) -> "RandomSmooth":
+        """``make_trajectory("random", ...)``: ``sample(seed, episode, **kw)``."""
+        return cls.sample(seed, episode, **kw)
 
     @classmethod
     def sample(

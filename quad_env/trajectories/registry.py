@@ -6,8 +6,7 @@ from typing import Callable
 
 import numpy as np
 
-from quad_env.trajectories.base import CODE_FIGURE8, CODE_FLIP, CODE_HELIX, CODE_HOVER
-from quad_env.trajectories.base import CODE_RANDOM_SMOOTH, TRAJ_OUT, TRAJ_PARAMS, Trajectory
+from quad_env.trajectories.base import CODE_HOVER, TRAJ_OUT, TRAJ_PARAMS, Trajectory
 from quad_env.trajectories.evaluator import (_eval_parallel, _eval_serial, eval_traj_batch,
                                              eval_traj_into)
 from quad_env.trajectories.figure8 import Figure8
@@ -17,15 +16,11 @@ from quad_env.trajectories.hover import Hover
 from quad_env.trajectories.random_smooth import RandomSmooth
 from quad_env.trajectories.sampler import _sample_parallel, _sample_serial
 
-__all__ = ["decode", "make_trajectory", "trajectory_names", "warmup"]
+__all__ = ["FAMILIES", "decode", "make_trajectory", "trajectory_names", "warmup"]
 
-_BY_CODE: dict[int, type] = {
-    CODE_HOVER: Hover,
-    CODE_HELIX: EllipticalHelix,
-    CODE_FIGURE8: Figure8,
-    CODE_FLIP: Flip,
-    CODE_RANDOM_SMOOTH: RandomSmooth,
-}
+#: every family; adding one: its module and an entry here (``docs/DESIGN.md``)
+FAMILIES: tuple[type[Trajectory], ...] = (Hover, EllipticalHelix, Figure8, Flip, RandomSmooth)
+_BY_CODE: dict[int, type[Trajectory]] = {cls.code: cls for cls in FAMILIES}
 
 
 def decode(code: int, coeffs) -> Trajectory:
@@ -44,17 +39,7 @@ def decode(code: int, coeffs) -> Trajectory:
     return cls._from_coeffs(c)
 
 
-def _random_factory(seed: int = 0, episode: int = 0, **kw) -> RandomSmooth:
-    return RandomSmooth.sample(seed, episode, **kw)
-
-
-_FACTORIES: dict[str, Callable[..., Trajectory]] = {
-    "hover": Hover,
-    "helix": EllipticalHelix,
-    "figure8": Figure8,
-    "flip": Flip,
-    "random": _random_factory,
-}
+_FACTORIES: dict[str, Callable[..., Trajectory]] = {cls.name: cls.make for cls in FAMILIES}
 
 
 def trajectory_names() -> list[str]:

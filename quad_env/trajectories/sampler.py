@@ -52,22 +52,8 @@ def _check_random_config(
 
 
 @nb.njit(**_JIT)
-def _random_smooth_row(
-    seed,
-    episode,
-    v_max,
-    a_max,
-    p0,
-    yaw0,
-    start_time,
-    extent,
-    omega_min,
-    omega_max,
-    yaw_max,
-    yaw_rate_max,
-    intensity_min,
-    out,
-):
+def _random_smooth_row(seed, episode, v_max, a_max, p0, yaw0, start_time, extent, omega_min,
+                       omega_max, yaw_max, yaw_rate_max, intensity_min, out):
     """Draw one RandomSmooth track into ``out`` (TRAJ_PARAMS coefficients; no validation).
 
     Per position axis ``j``: ``p_j = p0_j + sum_k A_jk (1 - cos(w_jk s))``, ``s = t - start``,
@@ -165,23 +151,11 @@ def _sample_row(i, seeds, episodes, v_max, a_max, p0, yaw0, start_time, extent, 
 _sample_serial, _sample_parallel = threads.row_kernels(_sample_row, "sample_random_smooth")
 
 
-def sample_random_smooth_into(
-    seeds,
-    episodes,
-    v_max,
-    a_max,
-    p0,
-    codes_out,
-    coeffs_out,
-    yaw0=0.0,
-    start_time=0.0,
-    extent=DEFAULT_EXTENT,
-    omega_min=DEFAULT_OMEGA_MIN,
-    omega_max=DEFAULT_OMEGA_MAX,
-    yaw_max=DEFAULT_YAW_MAX,
-    yaw_rate_max=DEFAULT_YAW_RATE_MAX,
-    intensity_min=DEFAULT_INTENSITY_MIN,
-):
+def sample_random_smooth_into(seeds, episodes, v_max, a_max, p0, codes_out, coeffs_out, yaw0=0.0,
+                              start_time=0.0, extent=DEFAULT_EXTENT, omega_min=DEFAULT_OMEGA_MIN,
+                              omega_max=DEFAULT_OMEGA_MAX, yaw_max=DEFAULT_YAW_MAX,
+                              yaw_rate_max=DEFAULT_YAW_RATE_MAX,
+                              intensity_min=DEFAULT_INTENSITY_MIN):
     """Draw ``N`` RandomSmooth tracks (compiled, serial below ``threads.PARALLEL_MIN_VEHICLES``
     vehicles, else parallel; no allocation per row).
 
