@@ -106,3 +106,73 @@ def test_free_cores_reads_the_runnable_tasks(tmp_path, monkeypatch):
         fake.write_text(f"5.15 5.78 4.97 {running}/166 25341\n")
         threads._free[0] = -1e9  # force a new sample
         assert threads.free_cores() == free
+
+
+# ---- batched kernels from one row function (threads.row_kernels / run_rows) ------------------
+_ROW_MODULE = '''
+import numba as nb
+from quad_env.threads import row_kernels
+
+@nb.njit(cache=True)
+def scaled_row(i, x, k, out):
+    out[i] = k * x[i] + i
+
+scaled_serial, scaled_parallel = row_kernels(scaled_row, "scaled")
+'''
+
+
+def test_row_kernels_serial_and_parallel_agree_and_carry_the_rows_names(tmp_path, monkeypatch):
+    (tmp_path / "rowmod.py").write_text(_ROW_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import rowmod
+
+    x = np.linspace(-1.0, 1.0, 40)
+    a, b = np.empty(40), np.empty(40)
+    rowmod.scaled_serial(x, 3.0, a)
+    rowmod.scaled_parallel(x, 3.0, b)
+    assert np.array_equal(a, 3.0 * x + np.arange(40))
+    assert a.tobytes() == b.tobytes()
+    for kernel, kind in ((rowmod.scaled_serial, "serial"), (rowmod.scaled_parallel, "parallel")):
+        assert kernel.py_func.__qualname__ == f"scaled_{kind}"
+        assert kernel.py_func.__module__ == "rowmod"
+        assert list(kernel.py_func.__code__.co_varnames[:3]) == ["x", "k", "out"]
+        assert kernel.targetoptions.get("parallel", False) == (kind == "parallel")
+
+
+def test_row_kernels_are_cached_by_numba_beside_the_rows_module(tmp_path):
+    """A fresh process loads both generated kernels from numba's cache (a closure would miss:
+    numba keys a closure's cache entry by its cells, a dispatcher that pickles differently in
+    every process)."""
+    (tmp_path / "rowmod.py").write_text(_ROW_MODULE)
+    code = ("import numpy as np, rowmod; x = np.ones(4); o = np.empty(4); "
+            "rowmod.scaled_serial(x, 2.0, o); rowmod.scaled_parallel(x, 2.0, o); "
+            "print(sum(rowmod.scaled_serial.stats.cache_hits.values()), "
+            "sum(rowmod.scaled_parallel.stats.cache_hits.values()))")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), str(ROOT)])
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           timeout=300) for _ in range(2)]
+    assert all(r.returncode == 0 for r in runs), runs[-1].stderr[-2000:]
+    assert runs[0].stdout.split() == ["0", "0"]  # compiled
+    assert runs[1].stdout.split() == ["1", "1"]  # loaded
+    cached = sorted(p.name.split("-")[0] for p in (tmp_path / "__pycache__").glob("*.nbi"))
+    assert cached == ["rowmod.scaled_parallel", "rowmod.scaled_row", "rowmod.scaled_serial"]
+
+
+def test_run_rows_takes_the_serial_kernel_below_the_threshold(monkeypatch):
+    calls = []
+    serial = lambda x: calls.append("serial")  # noqa: E731
+    parallel = lambda x: calls.append("parallel")  # noqa: E731
+    monkeypatch.setattr(threads, "run_parallel", lambda n, kernel, *args: kernel(*args))
+    threads.run_rows(serial, parallel, np.zeros(threads.PARALLEL_MIN_VEHICLES - 1))
+    threads.run_rows(serial, parallel, np.zeros(threads.PARALLEL_MIN_VEHICLES))
+    assert calls == ["serial", "parallel"]
+
+
+def test_the_threshold_is_defined_once():
+    """``PARALLEL_MIN_VEHICLES`` lives in quad_env.threads; the modules built on row_kernels
+    import it rather than define their own."""
+    pkg = ROOT / "quad_env"
+    for path in [*(pkg / "sensors").glob("*.py"), *(pkg / "trajectories").glob("*.py"),
+                 pkg / "so3.py"]:
+        assert "PARALLEL_MIN_VEHICLES =" not in path.read_text(), path
