@@ -35,6 +35,7 @@ import numpy as np
 from quad_env.params import QuadrotorParams, validate_inertia
 from quad_env.wind import Wind, wind_from_any
 from quad_env.trajectories import EllipticalHelix, Figure8, Flip, Hover, Trajectory
+from quad_env import validate
 from quad_env.validate import number as _num
 
 __all__ = [
@@ -66,9 +67,7 @@ _PARAM_FIELDS = ("mass", "inertia", "k_f", "k_tau", "motor_time_constant")
 
 
 def _readonly(a, shape: tuple, name: str) -> np.ndarray:
-    arr = np.array(a, dtype=np.float64, copy=True)
-    if arr.shape != shape or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be a finite array of shape {shape}, got {a!r}")
+    arr = validate.array(name, a, shape)
     arr.setflags(write=False)
     return arr
 
