@@ -203,24 +203,12 @@ def orthonormalize_into(R: np.ndarray) -> None:
 # --------------------------------------------------------------------------------------------
 # Serial at every size (as before): a row costs tens of ns, a parallel launch microseconds, and
 # the callers (plots, tests, Python-side controllers) pass small batches.
-@nb.njit(**_JIT)
-def _exp_row(i, phi, out):
-    exp_into(phi[i, 0], phi[i, 1], phi[i, 2], out[i])
-
-
-@nb.njit(**_JIT)
-def _log_row(i, R, out):
-    log_into(R[i], out[i])
-
-
-@nb.njit(**_JIT)
-def _jac_row(i, phi, inverse, out):
-    jacobian_into(phi[i, 0], phi[i, 1], phi[i, 2], inverse, out[i])
-
-
-_exp_batch = row_kernels(_exp_row, "exp_batch")[0]
-_log_batch = row_kernels(_log_row, "log_batch")[0]
-_jac_batch = row_kernels(_jac_row, "jac_batch")[0]
+_exp_batch = row_kernels("exp_batch", "phi, out",
+                         "exp_into(phi[i, 0], phi[i, 1], phi[i, 2], out[i])", globals())[0]
+_log_batch = row_kernels("log_batch", "R, out", "log_into(R[i], out[i])", globals())[0]
+_jac_batch = row_kernels("jac_batch", "phi, inverse, out",
+                         "jacobian_into(phi[i, 0], phi[i, 1], phi[i, 2], inverse, out[i])",
+                         globals())[0]
 
 
 def _as_vectors(x: np.ndarray, name: str) -> tuple[np.ndarray, tuple]:

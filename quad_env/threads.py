@@ -38,7 +38,7 @@ import os
 import time
 
 __all__ = ["MIN_VEHICLES_PER_THREAD", "PARALLEL_MIN_VEHICLES", "max_threads", "threads_for",
-           "free_cores", "configure", "run_parallel", "row_kernels", "run_rows"]
+           "free_cores", "configure", "run_parallel", "row_kernels", "kernel_for", "run_rows"]
 
 #: below this many vehicles per thread the fork/join of a parallel kernel is not worth it on a
 #: shared machine (one vehicle-step of the env kernel is ~2 us: 256 vehicles ~0.5 ms)
@@ -182,59 +182,70 @@ def run_parallel(n: int, kernel, *args):
         _SET(prev)
 
 
-# ---- batched kernels from one row function ---------------------------------------------------
+# ---- batched kernels from one loop body -----------------------------------------------------
 #: the compile options of the generated kernels (those of every kernel of the package)
 _ROW_JIT = dict(cache=True, nogil=True, error_model="numpy")
 _ROW_LOOP = """def {name}({params}):
     for i in {loop}({first}.shape[0]):
-        row(i, {params})
+{body}
 """
 
 
-def row_kernels(row, name: str):
-    """``(serial, parallel)``: the two batched kernels of one njit row function.
+def row_kernels(name: str, params: str, body: str, namespace: dict):
+    """``(serial, parallel)``: the two batched kernels of one loop body.
 
-    ``row(i, a, b, ...)`` computes vehicle ``i`` of the batch from the arrays ``a, b, ...``
-    (the first one's leading axis is the vehicle axis). Both kernels take ``(a, b, ...)``, the
-    row's own argument names, and call ``row`` for every ``i``: ``serial`` in a ``range`` loop,
-    ``parallel`` in a ``prange`` loop (``parallel=True``). One loop body serves both, so the
-    two agree bit for bit; ``run_rows`` picks one by the batch size.
+    ``body`` computes vehicle ``i`` of the batch from the arrays named in ``params`` (one or
+    more statements, e.g. ``"imu_measure_into(a[i], b[i], out[i])"``; the first parameter's
+    leading axis is the vehicle axis); ``namespace`` is the calling module's ``globals()``,
+    where the names in ``body`` are looked up. Both kernels take ``params`` and run ``body``
+    for every ``i``: ``serial`` in a ``range`` loop, ``parallel`` in a ``prange`` loop
+    (``parallel=True``). One body serves both, so the two agree bit for bit; ``run_rows``
+    picks one by the batch size.
 
-    The kernels are written as source text with the row's argument names (fixed arity, so a
-    parallel kernel's arguments stay separate arrays, which numba marks noalias) and carry the
-    row's module and source file, under the names ``name + "_serial"`` / ``name + "_parallel"``:
+    Why source text: the loop is then exactly the hand-written one. A loop calling a row
+    function instead (even one numba inlines) increments and decrements the reference count of
+    every array argument per row: 10-20% slower at ~100 ns a row (measured). The kernels
+    carry the calling module's name and file, as ``name + "_serial"`` / ``name + "_parallel"``:
     numba caches them (``cache=True``) beside that module's own kernels and recompiles them
-    when that file changes. Like any cached kernel they do not see edits of other modules'
-    kernels that they call (``find . -name '*.nb[ic]' -delete`` after such an edit).
+    when that file changes. Like any cached kernel they do not see edits of kernels in other
+    modules that they call (``find . -name '*.nb[ic]' -delete`` after such an edit).
     """
     import numba
 
-    py = row.py_func
-    params = list(inspect.signature(py).parameters)[1:]
-    if not params:
-        raise TypeError(f"row_kernels: {py.__qualname__} must take (i, array, ...)")
-    code0 = py.__code__
+    names = [p.strip() for p in params.split(",") if p.strip()]
+    if not names:
+        raise TypeError(f"row_kernels({name!r}): params must name the batch arrays")
+    body = "\n".join("        " + line.strip() for line in body.strip().splitlines())
+    line = inspect.currentframe().f_back.f_lineno
     out = []
-    for kind, loop in (("serial", "range"), ("parallel", "numba.prange")):
+    # the calling module's names as they are now (the kernels the body calls are defined above
+    # the call), and numba's prange
+    glb = {**namespace, "_prange": numba.prange}
+    for kind, loop in (("serial", "range"), ("parallel", "_prange")):
         qual = f"{name}_{kind}"
-        src = _ROW_LOOP.format(name=qual, params=", ".join(params), loop=loop, first=params[0])
-        glb = {"row": row, "numba": numba, "__builtins__": __builtins__}
-        exec(compile(src, code0.co_filename, "exec"), glb)  # noqa: S102 (generated loop)
-        fn = glb[qual]
-        fn.__code__ = fn.__code__.replace(co_firstlineno=code0.co_firstlineno)
-        fn.__module__ = py.__module__
+        src = _ROW_LOOP.format(name=qual, params=", ".join(names), loop=loop, first=names[0],
+                               body=body)
+        code = compile(src, namespace["__file__"], "exec")
+        local: dict = {}
+        exec(code, glb, local)  # noqa: S102 (a generated loop)
+        fn = local[qual]
+        fn.__code__ = fn.__code__.replace(co_firstlineno=line)  # the call's line (cache file)
+        fn.__module__ = namespace["__name__"]
         fn.__qualname__ = qual
-        fn.__doc__ = (f"Batched ``{py.__name__}`` over the leading axis of ``{params[0]}`` "
-                      f"({kind}).")
+        fn.__doc__ = f"Batched over the leading axis of ``{names[0]}`` ({kind}): {body.strip()}"
         out.append(numba.njit(parallel=kind == "parallel", **_ROW_JIT)(fn))
     return tuple(out)
 
 
-def run_rows(serial, parallel, *args):
-    """Run one of a ``row_kernels`` pair over the batch ``args`` (vehicles along the first
-    argument's leading axis): ``serial`` below ``PARALLEL_MIN_VEHICLES`` vehicles, else
-    ``parallel`` on ``threads_for(n)`` threads."""
-    n = args[0].shape[0]
+def kernel_for(n: int, serial, parallel):
+    """The kernel of a ``row_kernels`` pair to call for ``n`` vehicles: ``serial`` below
+    ``PARALLEL_MIN_VEHICLES``, else ``parallel`` on ``threads_for(n)`` threads."""
     if n < PARALLEL_MIN_VEHICLES:
-        return serial(*args)
-    return run_parallel(n, parallel, *args)
+        return serial
+    return lambda *args: run_parallel(n, parallel, *args)
+
+
+def run_rows(serial, parallel, *args):
+    """Run the ``kernel_for`` the batch ``args`` (vehicles along the first argument's leading
+    axis) on it."""
+    return kernel_for(args[0].shape[0], serial, parallel)(*args)

@@ -12,6 +12,7 @@ import numba as nb
 import numpy as np
 
 from quad_env import threads, validate
+from quad_env.validate import shaped as _shaped
 from quad_env.records import (CF_ACCEL_GAIN, CF_ACCEL_GATE, CF_BIAS_GAIN, CF_BIAS_LIMIT, CF_DT,
                               CF_GRAVITY, CF_HEADING_GAIN, CF_NPARAM)
 from quad_env.sensors.common import _JIT, _scalar
@@ -192,19 +193,16 @@ def pose_cf_update_into(R_hat, b_hat, gyro, R_meas, propagate, prm, work):
     _bias_step(b_hat, ki, dt, e0, e1, e2, blim)
 
 
-@nb.njit(**_JIT)
-def _cf_row(i, R_hat, b_hat, gyro, accel, heading, use_heading, fresh, prm, work, weight_out):
-    """Vehicle ``i`` of ``cf_update_batch``."""
-    weight_out[i] = cf_update_into(R_hat[i], b_hat[i], gyro[i], accel[i], heading[i],
-                                   use_heading, not fresh[i], prm, work[i])
-    fresh[i] = False
-
-
 #: batched ``cf_update_into``: R_hat (N,3,3), b_hat (N,3), gyro (N,3), accel (N,3), heading
 #: (N,3,3) (contents ignored when ``use_heading`` is False), fresh (N,) bool in/out (True right
 #: after a reset: that vehicle skips the gyro step, then the flag clears), prm (CF_NPARAM,),
 #: work (N,3,3) scratch, weight_out (N,) written with the accelerometer weights
-_cf_update_serial, cf_update_batch = threads.row_kernels(_cf_row, "cf_update")
+_cf_update_serial, cf_update_batch = threads.row_kernels(
+    "cf_update",
+    "R_hat, b_hat, gyro, accel, heading, use_heading, fresh, prm, work, weight_out", """
+    weight_out[i] = cf_update_into(R_hat[i], b_hat[i], gyro[i], accel[i], heading[i], use_heading,
+                                   not fresh[i], prm, work[i])
+    fresh[i] = False""", globals())
 
 
 class ComplementaryFilter:
@@ -313,12 +311,13 @@ class ComplementaryFilter:
             (copy it to keep it).
         """
         n = self.num_vehicles
-        g = validate.shaped("gyro", gyro, (n, 3))
-        a = validate.shaped("accel", accel, (n, 3))
+        g = _shaped("gyro", gyro, (n, 3))
+        a = _shaped("accel", accel, (n, 3))
         if heading_rotation is None:
             h, use = self._no_heading, False
         else:
-            h, use = validate.shaped("heading_rotation", heading_rotation, (n, 3, 3)), True
-        threads.run_rows(_cf_update_serial, cf_update_batch, self.rotation, self.gyro_bias, g, a,
-                         h, use, self.fresh, self.params, self._work, self.accel_weight)
+            h, use = _shaped("heading_rotation", heading_rotation, (n, 3, 3)), True
+        threads.kernel_for(n, _cf_update_serial, cf_update_batch)(
+            self.rotation, self.gyro_bias, g, a, h, use, self.fresh, self.params, self._work,
+            self.accel_weight)
         return self.rotation

@@ -16,6 +16,8 @@ import numba as nb
 import numpy as np
 
 from quad_env import rng, threads, validate
+from quad_env.validate import counters as _counters
+from quad_env.validate import shaped as _shaped
 from quad_env.records import (IMU_ACCEL_BIAS, IMU_ACCEL_RANGE, IMU_ACCEL_STD, IMU_ACCEL_WALK,
                               IMU_GYRO_BIAS, IMU_GYRO_RANGE, IMU_GYRO_STD, IMU_GYRO_WALK,
                               IMU_NPARAM, IMU_NSTATE)
@@ -81,17 +83,13 @@ def imu_measure_into(
                              STREAM_IMU + IMU_K_GYRO_WALK + j, math.inf)
 
 
-@nb.njit(**_JIT)
-def _imu_row(i, specific_force, body_rates, prm, walk, seeds, episodes, steps, accel_out,
-             gyro_out):
-    """Vehicle ``i`` of ``imu_measure_batch``."""
-    imu_measure_into(specific_force[i], body_rates[i], prm[i], walk[i], seeds[i], episodes[i],
-                     steps[i], accel_out[i], gyro_out[i])
-
-
 #: batched ``imu_measure_into``: arrays (N,3), prm (N,IMU_NPARAM), walk (N,IMU_NSTATE),
 #: seeds/episodes/steps uint64 (N,), outputs (N,3); vehicles independent (serial / prange)
-_imu_measure_serial, imu_measure_batch = threads.row_kernels(_imu_row, "imu_measure")
+_imu_measure_serial, imu_measure_batch = threads.row_kernels(
+    "imu_measure",
+    "specific_force, body_rates, prm, walk, seeds, episodes, steps, accel_out, gyro_out",
+    "imu_measure_into(specific_force[i], body_rates[i], prm[i], walk[i], seeds[i], episodes[i], "
+    "steps[i], accel_out[i], gyro_out[i])", globals())
 
 
 @dataclass(frozen=True, eq=False)
@@ -232,8 +230,8 @@ class Imu:
             (rad/s).
         """
         n = self.num_vehicles
-        sf = validate.shaped("specific_force", specific_force, (n, 3))
-        w = validate.shaped("body_rates", body_rates, (n, 3))
+        sf = _shaped("specific_force", specific_force, (n, 3))
+        w = _shaped("body_rates", body_rates, (n, 3))
         if out is None:
             accel = np.empty((n, 3))
             gyro = np.empty((n, 3))
@@ -243,10 +241,10 @@ class Imu:
                 if (not isinstance(a, np.ndarray) or a.dtype != np.float64 or a.shape != (n, 3)
                         or not a.flags.c_contiguous):
                     raise ValueError(f"{name} must be a C-contiguous float64 ({n}, 3) array")
-        threads.run_rows(
-            _imu_measure_serial, imu_measure_batch, sf, w, self.params, self.walk_state,
-            validate.counters("seeds", seeds, n), validate.counters("episodes", episodes, n),
-            validate.counters("steps", steps, n), accel, gyro,
+        threads.kernel_for(n, _imu_measure_serial, imu_measure_batch)(
+            sf, w, self.params, self.walk_state,
+            _counters("seeds", seeds, n), _counters("episodes", episodes, n),
+            _counters("steps", steps, n), accel, gyro,
         )
         return accel, gyro
 

@@ -12,6 +12,8 @@ import numba as nb
 import numpy as np
 
 from quad_env import rng, threads, validate
+from quad_env.validate import counters as _counters
+from quad_env.validate import shaped as _shaped
 from quad_env.records import POSE_ATTITUDE_STD, POSE_POSITION_STD, POSE_VELOCITY_STD
 from quad_env.rng import STREAM_POSE
 from quad_env.sensors.common import _JIT, _ArrayDataclassEq, _configs, _vec3
@@ -75,15 +77,12 @@ def pose_measure_into(
                 R_out[i, j] = rotation[i, j]
 
 
-@nb.njit(**_JIT)
-def _pose_row(i, position, velocity, rotation, prm, seeds, episodes, steps, p_out, v_out, R_out):
-    """Vehicle ``i`` of ``pose_measure_batch``."""
-    pose_measure_into(position[i], velocity[i], rotation[i], prm[i], seeds[i], episodes[i],
-                      steps[i], p_out[i], v_out[i], R_out[i])
-
-
 #: batched ``pose_measure_into``: (N,3), (N,3), (N,3,3), prm (N,POSE_NPARAM), uint64 (N,)
-_pose_measure_serial, pose_measure_batch = threads.row_kernels(_pose_row, "pose_measure")
+_pose_measure_serial, pose_measure_batch = threads.row_kernels(
+    "pose_measure",
+    "position, velocity, rotation, prm, seeds, episodes, steps, p_out, v_out, R_out",
+    "pose_measure_into(position[i], velocity[i], rotation[i], prm[i], seeds[i], episodes[i], "
+    "steps[i], p_out[i], v_out[i], R_out[i])", globals())
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,16 +134,16 @@ class PoseSensor:
         (inertial NED; ``rotation`` body->inertial). ``seeds, episodes, steps``: (N,) uint64
         counters (a scalar is broadcast). Returns new float64 arrays."""
         n = self.num_vehicles
-        p = validate.shaped("position", position, (n, 3))
-        v = validate.shaped("velocity", velocity, (n, 3))
-        R = validate.shaped("rotation", rotation, (n, 3, 3))
+        p = _shaped("position", position, (n, 3))
+        v = _shaped("velocity", velocity, (n, 3))
+        R = _shaped("rotation", rotation, (n, 3, 3))
         p_out = np.empty((n, 3))
         v_out = np.empty((n, 3))
         R_out = np.empty((n, 3, 3))
-        threads.run_rows(
-            _pose_measure_serial, pose_measure_batch, p, v, R, self.params,
-            validate.counters("seeds", seeds, n), validate.counters("episodes", episodes, n),
-            validate.counters("steps", steps, n), p_out, v_out, R_out,
+        threads.kernel_for(n, _pose_measure_serial, pose_measure_batch)(
+            p, v, R, self.params,
+            _counters("seeds", seeds, n), _counters("episodes", episodes, n),
+            _counters("steps", steps, n), p_out, v_out, R_out,
         )
         return p_out, v_out, R_out
 

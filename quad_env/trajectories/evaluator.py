@@ -54,21 +54,12 @@ def eval_traj_into(code, coeffs, t, out):
             out[i] = np.nan
 
 
-@nb.njit(**_JIT)
-def _eval_time_row(i, t, code, coeffs, out):
-    eval_traj_into(code, coeffs, t[i], out[i])
-
-
 #: one trajectory at the times ``t`` (``Trajectory.evaluate``; serial: one vehicle)
-_eval_many = row_kernels(_eval_time_row, "eval_times")[0]
-
-
-@nb.njit(**_JIT)
-def _eval_row(i, codes, coeffs, t, out):
-    eval_traj_into(codes[i], coeffs[i], t[i], out[i])
-
-
-_eval_serial, _eval_parallel = row_kernels(_eval_row, "eval_traj_batch")
+_eval_many = row_kernels("eval_times", "t, code, coeffs, out",
+                         "eval_traj_into(code, coeffs, t[i], out[i])", globals())[0]
+_eval_serial, _eval_parallel = row_kernels("eval_traj_batch", "codes, coeffs, t, out",
+                                           "eval_traj_into(codes[i], coeffs[i], t[i], out[i])",
+                                           globals())
 
 
 def eval_traj_batch(codes, coeffs, t, out):

@@ -10,7 +10,7 @@ import numba as nb
 from quad_env.trajectories.base import _ACC, _JIT, _JERK, _POS, _SNAP, _VEL
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _add_harmonic(out, axis, a, w, value, d0, d1):
     """Add ``a f(w s)`` and its first four derivatives to position axis ``axis``, where
     ``f(w s) = value`` and, with respect to ``s``, ``f^(1) = w d1``, ``f^(2) = -w^2 d0``,

@@ -1,4 +1,5 @@
-"""The hover: hold a fixed position and yaw (code ``CODE_HOVER``; coefficients 0:3 position, 3 yaw)."""
+"""The hover: hold a fixed position and yaw (code ``CODE_HOVER``; coefficients 0:3 position,
+3 yaw)."""
 
 from __future__ import annotations
 

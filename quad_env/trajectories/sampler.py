@@ -11,7 +11,7 @@ import numba as nb
 import numpy as np
 
 from quad_env import rng, threads
-from quad_env.trajectories.base import _JIT, CODE_RANDOM_SMOOTH, TRAJ_PARAMS
+from quad_env.trajectories.base import _JIT, CODE_RANDOM_SMOOTH, TRAJ_PARAMS  # noqa: F401 (body)
 from quad_env.trajectories.random_smooth import (
     _RS_AMP, _RS_FREQ, _RS_K, _RS_KY, _RS_POS, _RS_START, _RS_YAMP, _RS_YAW0, _RS_YFREQ,
     DEFAULT_EXTENT, DEFAULT_INTENSITY_MIN, DEFAULT_OMEGA_MAX, DEFAULT_OMEGA_MIN, DEFAULT_YAW_MAX,
@@ -139,16 +139,14 @@ def _random_smooth_row(seed, episode, v_max, a_max, p0, yaw0, start_time, extent
 
 
 
-@nb.njit(**_JIT)
-def _sample_row(i, seeds, episodes, v_max, a_max, p0, yaw0, start_time, extent, omega_min,
-                omega_max, yaw_max, yaw_rate_max, intensity_min, codes_out, coeffs_out):
-    """Row ``i`` of ``sample_random_smooth_into`` (``p0``: (N, 3))."""
+_sample_serial, _sample_parallel = threads.row_kernels(
+    "sample_random_smooth",
+    "seeds, episodes, v_max, a_max, p0, yaw0, start_time, extent, omega_min, omega_max, yaw_max, "
+    "yaw_rate_max, intensity_min, codes_out, coeffs_out", """
     codes_out[i] = CODE_RANDOM_SMOOTH
     _random_smooth_row(seeds[i], episodes[i], v_max, a_max, p0[i], yaw0, start_time, extent,
                        omega_min, omega_max, yaw_max, yaw_rate_max, intensity_min, coeffs_out[i])
-
-
-_sample_serial, _sample_parallel = threads.row_kernels(_sample_row, "sample_random_smooth")
+    """, globals())
 
 
 def sample_random_smooth_into(seeds, episodes, v_max, a_max, p0, codes_out, coeffs_out, yaw0=0.0,

@@ -108,20 +108,21 @@ def test_free_cores_reads_the_runnable_tasks(tmp_path, monkeypatch):
         assert threads.free_cores() == free
 
 
-# ---- batched kernels from one row function (threads.row_kernels / run_rows) ------------------
+# ---- batched kernels from one loop body (threads.row_kernels / run_rows) ---------------------
 _ROW_MODULE = '''
 import numba as nb
 from quad_env.threads import row_kernels
 
 @nb.njit(cache=True)
-def scaled_row(i, x, k, out):
-    out[i] = k * x[i] + i
+def scaled_into(x, k, i):
+    return k * x + i
 
-scaled_serial, scaled_parallel = row_kernels(scaled_row, "scaled")
+scaled_serial, scaled_parallel = row_kernels("scaled", "x, k, out",
+                                             "out[i] = scaled_into(x[i], k, i)", globals())
 '''
 
 
-def test_row_kernels_serial_and_parallel_agree_and_carry_the_rows_names(tmp_path, monkeypatch):
+def test_row_kernels_serial_and_parallel_agree_and_carry_the_modules_names(tmp_path, monkeypatch):
     (tmp_path / "rowmod.py").write_text(_ROW_MODULE)
     monkeypatch.syspath_prepend(str(tmp_path))
     import rowmod
@@ -136,13 +137,14 @@ def test_row_kernels_serial_and_parallel_agree_and_carry_the_rows_names(tmp_path
         assert kernel.py_func.__qualname__ == f"scaled_{kind}"
         assert kernel.py_func.__module__ == "rowmod"
         assert list(kernel.py_func.__code__.co_varnames[:3]) == ["x", "k", "out"]
+        assert kernel.py_func.__code__.co_filename == str(tmp_path / "rowmod.py")
         assert kernel.targetoptions.get("parallel", False) == (kind == "parallel")
 
 
 def test_row_kernels_are_cached_by_numba_beside_the_rows_module(tmp_path):
-    """A fresh process loads both generated kernels from numba's cache (a closure would miss:
-    numba keys a closure's cache entry by its cells, a dispatcher that pickles differently in
-    every process)."""
+    """A fresh process loads both generated kernels from numba's cache (a factory's closure
+    would miss: numba keys a closure's cache entry by its cells, a dispatcher that pickles
+    differently in every process)."""
     (tmp_path / "rowmod.py").write_text(_ROW_MODULE)
     code = ("import numpy as np, rowmod; x = np.ones(4); o = np.empty(4); "
             "rowmod.scaled_serial(x, 2.0, o); rowmod.scaled_parallel(x, 2.0, o); "
@@ -156,7 +158,7 @@ def test_row_kernels_are_cached_by_numba_beside_the_rows_module(tmp_path):
     assert runs[0].stdout.split() == ["0", "0"]  # compiled
     assert runs[1].stdout.split() == ["1", "1"]  # loaded
     cached = sorted(p.name.split("-")[0] for p in (tmp_path / "__pycache__").glob("*.nbi"))
-    assert cached == ["rowmod.scaled_parallel", "rowmod.scaled_row", "rowmod.scaled_serial"]
+    assert cached == ["rowmod.scaled_into", "rowmod.scaled_parallel", "rowmod.scaled_serial"]
 
 
 def test_run_rows_takes_the_serial_kernel_below_the_threshold(monkeypatch):
