@@ -35,19 +35,6 @@ IMU_K_GYRO_WALK = 9
 
 
 @nb.njit(**_JIT)
-def _noisy(x, std, seed, episode, step, stream, limit):
-    """``x + std n`` with ``n = rng.normal(seed, episode, step, stream)`` (no draw when ``std``
-    is 0), clipped to ``[-limit, limit]``; NaN stays NaN."""
-    if std > 0.0:
-        x += std * rng.normal(seed, episode, step, stream)
-    if x > limit:
-        x = limit
-    elif x < -limit:
-        x = -limit
-    return x
-
-
-@nb.njit(**_JIT)
 def imu_measure_into(
     specific_force, body_rates, prm, walk, seed, episode, step, accel_out, gyro_out
 ):
@@ -70,17 +57,32 @@ def imu_measure_into(
     ra = prm[IMU_ACCEL_RANGE]
     rg = prm[IMU_GYRO_RANGE]
     for j in range(3):
-        accel_out[j] = _noisy(specific_force[j] + prm[IMU_ACCEL_BIAS + j] + walk[j],
-                              prm[IMU_ACCEL_STD + j], seed, episode, step,
-                              STREAM_IMU + IMU_K_ACCEL_NOISE + j, ra)
-        gyro_out[j] = _noisy(body_rates[j] + prm[IMU_GYRO_BIAS + j] + walk[3 + j],
-                             prm[IMU_GYRO_STD + j], seed, episode, step,
-                             STREAM_IMU + IMU_K_GYRO_NOISE + j, rg)
-    for j in range(3):  # the walk advances after the sample
-        walk[j] = _noisy(walk[j], prm[IMU_ACCEL_WALK + j], seed, episode, step,
-                         STREAM_IMU + IMU_K_ACCEL_WALK + j, math.inf)
-        walk[3 + j] = _noisy(walk[3 + j], prm[IMU_GYRO_WALK + j], seed, episode, step,
-                             STREAM_IMU + IMU_K_GYRO_WALK + j, math.inf)
+        a = specific_force[j] + prm[IMU_ACCEL_BIAS + j] + walk[j]
+        s = prm[IMU_ACCEL_STD + j]
+        if s > 0.0:
+            a += s * rng.normal(seed, episode, step, STREAM_IMU + IMU_K_ACCEL_NOISE + j)
+        if a > ra:
+            a = ra
+        elif a < -ra:
+            a = -ra
+        accel_out[j] = a
+
+        w = body_rates[j] + prm[IMU_GYRO_BIAS + j] + walk[3 + j]
+        s = prm[IMU_GYRO_STD + j]
+        if s > 0.0:
+            w += s * rng.normal(seed, episode, step, STREAM_IMU + IMU_K_GYRO_NOISE + j)
+        if w > rg:
+            w = rg
+        elif w < -rg:
+            w = -rg
+        gyro_out[j] = w
+    for j in range(3):
+        s = prm[IMU_ACCEL_WALK + j]
+        if s > 0.0:
+            walk[j] += s * rng.normal(seed, episode, step, STREAM_IMU + IMU_K_ACCEL_WALK + j)
+        s = prm[IMU_GYRO_WALK + j]
+        if s > 0.0:
+            walk[3 + j] += s * rng.normal(seed, episode, step, STREAM_IMU + IMU_K_GYRO_WALK + j)
 
 
 #: batched ``imu_measure_into``: arrays (N,3), prm (N,IMU_NPARAM), walk (N,IMU_NSTATE),
