@@ -21,6 +21,35 @@ from quad_env.so3 import exp_into, mul_right_inplace
 
 __all__ = ["PoseSensorConfig", "PoseSensor", "pose_measure_into", "pose_measure_batch"]
 
+
+@dataclass(frozen=True, eq=False)
+class PoseSensorConfig(_ArrayDataclassEq):
+    """Pose-sensor (motion capture / GNSS+compass style) white-noise model. Validated
+    (``ValueError`` naming the field); each field is one value or 3 values (per inertial axis),
+    stored as read-only float64 (3,) arrays, all >= 0 (default 0 = exact).
+
+    Attributes:
+        position_noise_std: per-sample position noise std (m).
+        velocity_noise_std: per-sample velocity noise std (m/s).
+        attitude_noise_std: per-sample attitude noise std (rad), applied as
+            ``exp(hat(n)) R`` (rotation about the inertial axes).
+    """
+
+    position_noise_std: np.ndarray = 0.0  # type: ignore[assignment]
+    velocity_noise_std: np.ndarray = 0.0  # type: ignore[assignment]
+    attitude_noise_std: np.ndarray = 0.0  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        for name in ("position_noise_std", "velocity_noise_std", "attitude_noise_std"):
+            object.__setattr__(self, name, _vec3(name, getattr(self, name), nonnegative=True))
+
+    def pack(self) -> np.ndarray:
+        """float64 (POSE_NPARAM,) parameter row for the kernels (the ``POSE_*`` layout)."""
+        return np.concatenate(
+            [self.position_noise_std, self.velocity_noise_std, self.attitude_noise_std]
+        )
+
+
 POSE_K_POSITION = 0  # index = rng.STREAM_POSE + k + axis
 POSE_K_VELOCITY = 3
 POSE_K_ATTITUDE = 6
@@ -83,35 +112,6 @@ _pose_measure_serial, pose_measure_batch = threads.row_kernels(
     "position, velocity, rotation, prm, seeds, episodes, steps, p_out, v_out, R_out",
     "pose_measure_into(position[i], velocity[i], rotation[i], prm[i], seeds[i], episodes[i], "
     "steps[i], p_out[i], v_out[i], R_out[i])", globals())
-
-
-@dataclass(frozen=True, eq=False)
-class PoseSensorConfig(_ArrayDataclassEq):
-    """Pose-sensor (motion capture / GNSS+compass style) white-noise model. Validated
-    (``ValueError`` naming the field); each field is one value or 3 values (per inertial axis),
-    stored as read-only float64 (3,) arrays, all >= 0 (default 0 = exact).
-
-    Attributes:
-        position_noise_std: per-sample position noise std (m).
-        velocity_noise_std: per-sample velocity noise std (m/s).
-        attitude_noise_std: per-sample attitude noise std (rad), applied as
-            ``exp(hat(n)) R`` (rotation about the inertial axes).
-    """
-
-    position_noise_std: np.ndarray = 0.0  # type: ignore[assignment]
-    velocity_noise_std: np.ndarray = 0.0  # type: ignore[assignment]
-    attitude_noise_std: np.ndarray = 0.0  # type: ignore[assignment]
-
-    def __post_init__(self) -> None:
-        for name in ("position_noise_std", "velocity_noise_std", "attitude_noise_std"):
-            object.__setattr__(self, name, _vec3(name, getattr(self, name), nonnegative=True))
-
-    def pack(self) -> np.ndarray:
-        """float64 (POSE_NPARAM,) parameter row for the kernels (the ``POSE_*`` layout)."""
-        return np.concatenate(
-            [self.position_noise_std, self.velocity_noise_std, self.attitude_noise_std]
-        )
-
 
 
 class PoseSensor:
