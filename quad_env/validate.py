@@ -5,6 +5,7 @@ project.
 ``number``   one finite (or, with ``allow_inf``, infinite) number, with bounds
 ``array``    an array of a given shape (a scalar broadcast with ``broadcast``), finite, with signs
 ``vector``   ``array`` of shape ``(n,)``
+``interval`` a finite ``(low, high)`` pair with ``low <= high`` and a lower bound
 ``shaped``   a float64 C-contiguous array of a given shape (kernel input; values not checked)
 ``count``    an integer ``>= lo`` (``num_vehicles`` and the like)
 ``counters`` non-negative integers as a uint64 ``(n,)`` array (a scalar is broadcast)
@@ -17,7 +18,7 @@ import math
 
 import numpy as np
 
-__all__ = ["number", "array", "vector", "shaped", "count", "counters", "mask"]
+__all__ = ["number", "array", "vector", "interval", "shaped", "count", "counters", "mask"]
 
 _NUMBER_TYPES = (int, float, np.integer, np.floating)
 
@@ -71,6 +72,24 @@ def array(name: str, value, shape: tuple, *, broadcast: bool = False, positive: 
 def vector(name: str, value, n: int = 3, **checks) -> np.ndarray:
     """``array(name, value, (n,), **checks)``."""
     return array(name, value, (n,), **checks)
+
+
+def interval(name: str, value, *, positive: bool = False, lo_bound: float = 0.0) -> tuple:
+    """``value`` as a ``(low, high)`` pair of finite floats with ``low <= high``,
+    ``low >= lo_bound`` and, with ``positive``, ``low > 0``."""
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a (low, high) pair, got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if lo > hi:
+        raise ValueError(f"{name}: low {lo} exceeds high {hi}")
+    if positive and lo <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if lo < lo_bound:
+        raise ValueError(f"{name} must be >= {lo_bound}, got {value!r}")
+    return (lo, hi)
 
 
 def shaped(name: str, x, shape: tuple) -> np.ndarray:

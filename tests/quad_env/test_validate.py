@@ -63,3 +63,13 @@ def test_shaped_counters_count_and_mask():
     assert validate.mask(None, 2).tolist() == [True, True]
     with pytest.raises(ValueError, match="^mask "):
         validate.mask(np.array([1, 0]), 2)
+
+
+def test_interval_is_an_ordered_finite_pair():
+    assert validate.interval("r", (1, 2)) == (1.0, 2.0)
+    assert validate.interval("r", [0.5, 0.5], positive=True) == (0.5, 0.5)
+    for value, kw in [((2.0, 1.0), {}), ((0.0, 1.0), {"positive": True}), ((-1.0, 1.0), {}),
+                      ((1.0, math.inf), {}), (3.0, {}), ((1.0, 2.0, 3.0), {}),
+                      ((0.5, 1.0), {"lo_bound": 1.0})]:
+        with pytest.raises(ValueError, match="^my_range"):
+            validate.interval("my_range", value, **kw)
