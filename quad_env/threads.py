@@ -246,6 +246,9 @@ def kernel_for(n: int, serial, parallel):
 
 
 def run_rows(serial, parallel, *args):
-    """Run the ``kernel_for`` the batch ``args`` (vehicles along the first argument's leading
-    axis) on it."""
-    return kernel_for(args[0].shape[0], serial, parallel)(*args)
+    """Run ``kernel_for(n, serial, parallel)`` on the batch ``args`` (``n`` vehicles along the
+    first argument's leading axis)."""
+    n = args[0].shape[0]
+    if n < PARALLEL_MIN_VEHICLES:
+        return serial(*args)
+    return run_parallel(n, parallel, *args)
