@@ -126,15 +126,32 @@ def applied_wrench_into(y, prm, ideal, wrench_cmd, out):
 
 
 @nb.njit(inline="always", **_JIT)
-def _substeps_aero(x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, h, substeps,
-                   lagged, decay_half, decay_full, scratch):
-    """RK4 substeps with aerodynamics: each stage's external wrench (``fs``, ``ts``) includes
-    the aerodynamic wrench of the stage state.
+def _stage_rhs(aero, y, prm, ncmd, const_wrench, wrench, fe, te, wind, S, dy):
+    if aero:
+        _rhs_aero(y, prm, ncmd, const_wrench, wrench, fe, te, wind, S, dy)
+    else:
+        _rhs(y, prm, ncmd, const_wrench, wrench, fe, te, dy)
 
-    The stages' rotor speeds are ``n_cmd + c (n0 - n_cmd)`` (``n0`` those at the start of the
-    period, ``c`` the motor lag's decay since then; 1 without lag), and the rotor sums of the
-    aerodynamic wrench are linear in them: they are computed once per period for ``n_cmd``
-    and ``n0`` and interpolated with the stage's ``c`` (the same numbers up to round-off)."""
+
+@nb.njit(inline="always", **_JIT)
+def _lag_stage(yt, x, ncmd_out, decay):
+    """The rotor speeds of a stage: the exact motor-lag solution ``n_cmd + (n0 - n_cmd) d``."""
+    for i in range(4):
+        yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay
+
+
+@nb.njit(inline="always", **_JIT)
+def _substeps(x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, h, substeps, lagged,
+              decay_half, decay_full, aero, scratch):
+    """``substeps`` RK4 steps of ``h``; the rotor speeds follow the exact motor-lag solution,
+    ``R`` is pulled back onto SO(3) after each.
+
+    With aerodynamics (``aero``) each stage's external wrench includes the aerodynamic wrench of
+    the stage state. The stages' rotor speeds are ``n_cmd + c (n0 - n_cmd)`` (``n0`` those at
+    the start of the period, ``c`` the motor lag's decay since then; 1 without lag), and the
+    rotor sums of the aerodynamic wrench are linear in them: they are computed once per period
+    for ``n_cmd`` and ``n0`` and interpolated with the stage's ``c`` (the same numbers up to
+    round-off)."""
     k1 = scratch[0]
     k2 = scratch[1]
     k3 = scratch[2]
@@ -142,80 +159,43 @@ def _substeps_aero(x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, h, subs
     yt = scratch[4]
     R = x[S_ROT : S_ROT + 9].reshape((3, 3))
     n = S_ROTOR
-    S0 = _rotor_sums(prm, x[n], x[n + 1], x[n + 2], x[n + 3])
-    Sc = S0
-    if lagged:
-        Sc = _rotor_sums(prm, ncmd_out[0], ncmd_out[1], ncmd_out[2], ncmd_out[3])
+    S0 = _NO_SUMS
+    Sc = _NO_SUMS
+    if aero:
+        S0 = _rotor_sums(prm, x[n], x[n + 1], x[n + 2], x[n + 3])
+        Sc = S0
+        if lagged:
+            Sc = _rotor_sums(prm, ncmd_out[0], ncmd_out[1], ncmd_out[2], ncmd_out[3])
     c = 1.0  # decay of the rotor speeds' distance to the command since the period's start
     for _ in range(substeps):
-        _rhs_aero(x, prm, ncmd_out, const_wrench, wrench, fe, te, wind,
-                  _sums_between(Sc, S0, c), k1)
+        S1 = _sums_between(Sc, S0, c) if aero else _NO_SUMS
+        _stage_rhs(aero, x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, S1, k1)
         for j in range(STATE_DIM):
             yt[j] = x[j] + 0.5 * h * k1[j]
         if lagged:
-            for i in range(4):
-                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_half
-        Sh = _sums_between(Sc, S0, c * decay_half)
-        _rhs_aero(yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind, Sh, k2)
+            _lag_stage(yt, x, ncmd_out, decay_half)
+        Sh = _sums_between(Sc, S0, c * decay_half) if aero else _NO_SUMS
+        _stage_rhs(aero, yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind, Sh, k2)
         for j in range(STATE_DIM):
             yt[j] = x[j] + 0.5 * h * k2[j]
         if lagged:
-            for i in range(4):
-                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_half
-        _rhs_aero(yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind, Sh, k3)
+            _lag_stage(yt, x, ncmd_out, decay_half)
+        _stage_rhs(aero, yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind, Sh, k3)
         for j in range(STATE_DIM):
             yt[j] = x[j] + h * k3[j]
         if lagged:
-            for i in range(4):
-                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_full
+            _lag_stage(yt, x, ncmd_out, decay_full)
         c *= decay_full
-        _rhs_aero(yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind,
-                  _sums_between(Sc, S0, c), k4)
+        S4 = _sums_between(Sc, S0, c) if aero else _NO_SUMS
+        _stage_rhs(aero, yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind, S4, k4)
         for j in range(S_ROTOR):
             x[j] += (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         if lagged:
-            for i in range(4):
-                x[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_full
+            _lag_stage(x, x, ncmd_out, decay_full)
         orthonormalize_into(R)
 
 
-@nb.njit(inline="always", **_JIT)
-def _substeps_plain(x, prm, ncmd_out, const_wrench, wrench, fe, te, h, substeps, lagged,
-                    decay_half, decay_full, scratch):
-    """``substeps`` RK4 steps of ``h`` without aerodynamics (``_substeps_aero`` with them); the
-    rotor speeds follow the exact motor-lag solution, ``R`` is pulled back onto SO(3)."""
-    k1 = scratch[0]
-    k2 = scratch[1]
-    k3 = scratch[2]
-    k4 = scratch[3]
-    yt = scratch[4]
-    R = x[S_ROT : S_ROT + 9].reshape((3, 3))
-    for _ in range(substeps):
-        _rhs(x, prm, ncmd_out, const_wrench, wrench, fe, te, k1)
-        for j in range(STATE_DIM):
-            yt[j] = x[j] + 0.5 * h * k1[j]
-        if lagged:
-            for i in range(4):
-                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_half
-        _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k2)
-        for j in range(STATE_DIM):
-            yt[j] = x[j] + 0.5 * h * k2[j]
-        if lagged:
-            for i in range(4):
-                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_half
-        _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k3)
-        for j in range(STATE_DIM):
-            yt[j] = x[j] + h * k3[j]
-        if lagged:
-            for i in range(4):
-                yt[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_full
-        _rhs(yt, prm, ncmd_out, const_wrench, wrench, fe, te, k4)
-        for j in range(S_ROTOR):
-            x[j] += (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        if lagged:
-            for i in range(4):
-                x[S_ROTOR + i] = ncmd_out[i] + (x[S_ROTOR + i] - ncmd_out[i]) * decay_full
-        orthonormalize_into(R)
+_NO_SUMS = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # no aerodynamics: no rotor sums
 
 
 @nb.njit(inline="always", **_JIT)
@@ -304,11 +284,13 @@ def advance_vehicle(x, prm, cmd, mode, fe, te, wind, dt, substeps, scratch, wren
         decay_full = decay_half * decay_half
     aero = prm[P_AERO] != 0.0
     if aero:
-        _substeps_aero(x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, h, substeps,
-                       lagged, decay_half, decay_full, scratch)
+        # (a constant flag per call: the two inlined copies are compiled without the other's
+        # branches)
+        _substeps(x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, h, substeps, lagged,
+                  decay_half, decay_full, True, scratch)
     else:
-        _substeps_plain(x, prm, ncmd_out, const_wrench, wrench, fe, te, h, substeps, lagged,
-                        decay_half, decay_full, scratch)
+        _substeps(x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, h, substeps, lagged,
+                  decay_half, decay_full, False, scratch)
     applied_wrench_into(x, prm, ideal, cmd, wrench_out)
     if aero:  # (left untouched without aerodynamics: the caller keeps it zero)
         A0, A1, A2, B0, B1, B2 = _aero_wrench(x, prm, wind)

@@ -62,6 +62,14 @@ def _measure(x, C, i, cfg, wk):
 
 
 @nb.njit(inline="always", **_JIT)
+def _tracking_errors(x, ref):
+    """``p - p_ref`` and ``v - p_ref'`` (inertial) of the vehicle row ``x``, six floats."""
+    return (x[X_POS] - ref[REF_O_POS], x[X_POS + 1] - ref[REF_O_POS + 1],
+            x[X_POS + 2] - ref[REF_O_POS + 2], x[X_VEL] - ref[REF_O_VEL],
+            x[X_VEL + 1] - ref[REF_O_VEL + 1], x[X_VEL + 2] - ref[REF_O_VEL + 2])
+
+
+@nb.njit(inline="always", **_JIT)
 def _base_observation(i, x, cfg, obs, ref, ep0, ep1, ep2, ev0, ev1, ev2, raw):
     """The base observation record of vehicle i: raw values into ``raw``, then one pass
     clipping into the box (non-finite -> 0) into ``obs[i, :OBS_DIM]``."""
@@ -218,12 +226,7 @@ def _observe(i, X, C, cfg, obs, Y, rew, term, trunc, kind, da2, wk):
         if not math.isfinite(x[X_STATE + k]):
             finite = False
             break
-    ep0 = x[X_POS] - ref[REF_O_POS]
-    ep1 = x[X_POS + 1] - ref[REF_O_POS + 1]
-    ep2 = x[X_POS + 2] - ref[REF_O_POS + 2]
-    ev0 = x[X_VEL] - ref[REF_O_VEL]
-    ev1 = x[X_VEL + 1] - ref[REF_O_VEL + 1]
-    ev2 = x[X_VEL + 2] - ref[REF_O_VEL + 2]
+    ep0, ep1, ep2, ev0, ev1, ev2 = _tracking_errors(x, ref)
     _base_observation(i, x, cfg, obs, ref, ep0, ep1, ep2, ev0, ev1, ev2,
                       wk[WK_RAW:WK_RAW + OBS_DIM])
     if kind != 3 and obs.shape[1] > OBS_DIM:
@@ -267,12 +270,9 @@ def _observe_extras(i, X, C, cfg, obs, wk):
         code = int(x[X_CODE])
         for j in range(K):
             eval_traj_into(code, x[X_COEF:X_COEF + TRAJ_PARAMS], t + (j + 1) * cfg[CFG_PV_DT], ref)
-            dp0 = ref[REF_O_POS] - x[X_POS]
-            dp1 = ref[REF_O_POS + 1] - x[X_POS + 1]
-            dp2 = ref[REF_O_POS + 2] - x[X_POS + 2]
-            dv0 = ref[REF_O_VEL] - x[X_VEL]
-            dv1 = ref[REF_O_VEL + 1] - x[X_VEL + 1]
-            dv2 = ref[REF_O_VEL + 2] - x[X_VEL + 2]
+            # ref - x = -(x - ref) exactly (IEEE subtraction is sign-symmetric)
+            ep0, ep1, ep2, ev0, ev1, ev2 = _tracking_errors(x, ref)
+            dp0, dp1, dp2, dv0, dv1, dv2 = -ep0, -ep1, -ep2, -ev0, -ev1, -ev2
             for c in range(3):
                 # (R^T d)_c = sum_r R[r, c] d_r, R row-major
                 _put(obs, i, o + 3 * j + c,

@@ -14,6 +14,7 @@ from quad_env import trajectories
 from quad_env import records as rec
 from quad_env.envs.registration import ensure_random_track_scenario
 from quad_env.params import QuadrotorParams
+from quad_env.validate import interval as _interval
 from quad_env.validate import number as _num
 
 __all__ = ["Randomization", "TrackOptions", "ObsOptions", "DEFAULT_REWARD_WEIGHTS", "SEED_LIMIT",
@@ -29,22 +30,6 @@ DEFAULT_REWARD_WEIGHTS = {
     "position_squared": 0.0,
     "position_exp": 0.0,
 }
-
-
-def _range(name: str, value, *, positive: bool = False, lo_bound: float = 0.0) -> tuple:
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a (low, high) pair, got {value!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if lo > hi:
-        raise ValueError(f"{name}: low {lo} exceeds high {hi}")
-    if positive and lo <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if lo < lo_bound:
-        raise ValueError(f"{name} must be >= {lo_bound}, got {value!r}")
-    return (lo, hi)
 
 
 def _from_mapping(cls, value: Mapping, what: str):
@@ -151,24 +136,24 @@ class Randomization:
 
     def __post_init__(self) -> None:
         s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
-        s("mass", _range("mass", self.mass, positive=True))
-        s("inertia", _range("inertia", self.inertia, positive=True))
+        s("mass", _interval("mass", self.mass, positive=True))
+        s("inertia", _interval("inertia", self.inertia, positive=True))
         s("inertia_spread", _num("inertia_spread", self.inertia_spread, lo=0.0, hi=0.999))
-        s("motor_constant", _range("motor_constant", self.motor_constant, positive=True))
-        s("motor_time_constant", _range("motor_time_constant", self.motor_time_constant))
+        s("motor_constant", _interval("motor_constant", self.motor_constant, positive=True))
+        s("motor_time_constant", _interval("motor_time_constant", self.motor_time_constant))
         s("min_thrust_to_weight", _num("min_thrust_to_weight", self.min_thrust_to_weight))
         if self.min_thrust_to_weight <= 1.0:
             raise ValueError(f"min_thrust_to_weight must be > 1 (the vehicle must be able to "
                              f"hover), got {self.min_thrust_to_weight}")
         s("event_probability", _num("event_probability", self.event_probability, lo=0.0, hi=1.0))
-        s("event_time", _range("event_time", self.event_time))
+        s("event_time", _interval("event_time", self.event_time))
         s("event_jump_probability",
           _num("event_jump_probability", self.event_jump_probability, lo=0.0, hi=1.0))
-        s("ramp_duration", _range("ramp_duration", self.ramp_duration))
+        s("ramp_duration", _interval("ramp_duration", self.ramp_duration))
         for name in ("position_offset", "velocity_offset", "attitude_offset", "body_rate_offset"):
             s(name, _num(name, getattr(self, name), lo=0.0))
         if self.wind is not None:
-            s("wind", _range("wind", self.wind))
+            s("wind", _interval("wind", self.wind))
         s("wind_altitude", _num("wind_altitude", self.wind_altitude, positive=True))
 
     def check_airframe(self, p: QuadrotorParams) -> None:
@@ -245,11 +230,11 @@ class TrackOptions:
             raise ValueError(f"family_weights must be three non-negative weights (random smooth, "
                              f"helix, figure-8) with a positive sum, got {self.family_weights!r}")
         s("family_weights", w)
-        s("family_speed", _range("family_speed", self.family_speed, positive=True))
+        s("family_speed", _interval("family_speed", self.family_speed, positive=True))
         s("family_acceleration", _num("family_acceleration", self.family_acceleration,
                                       positive=True))
-        s("family_start_time", _range("family_start_time", self.family_start_time))
-        s("family_size", _range("family_size", self.family_size, positive=True))
+        s("family_start_time", _interval("family_start_time", self.family_start_time))
+        s("family_size", _interval("family_size", self.family_size, positive=True))
 
     def sample(self, seed: int, episode: int) -> trajectories.RandomSmooth:
         """The track the environment flies for ``(seed, episode)``."""
