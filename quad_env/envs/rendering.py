@@ -53,7 +53,8 @@ class Renderer:
         ref_now = np.empty(TRAJ_OUT)
         eval_traj_into(code, coeffs, t, ref_now)
         rotors = np.asarray(core.config.nominal_params.rotor_positions)
-        self.last_reference_path = (times, path[:, records.REFERENCE.slice("position")].copy())
+        pos = records.REFERENCE.slice("position")
+        self.last_reference_path = (times, path[:, pos].copy())
         # the vehicle's own recent path (a new episode, or time going back, restarts it)
         if self._trail and t <= self._trail[-1][0]:
             self._trail.clear()
@@ -62,7 +63,7 @@ class Renderer:
         while self._trail and self._trail[0][0] < t - self.window:
             self._trail.pop(0)
         trail = np.array([q for _, q in self._trail]) if self._trail else np.empty((0, 3))
-        return self.draw(p, R, rotors, path[:, 0:3], ref_now[0:3], t, trail=trail)
+        return self.draw(p, R, rotors, path[:, pos], ref_now[pos], t, trail=trail)
 
     def draw(self, position, rotation, rotor_positions, path, ref_point, time,
              trail=None) -> np.ndarray:
