@@ -28,6 +28,7 @@ from quad_env.params import QuadrotorParams
 from quad_env.scenarios import Scenario
 from quad_env.sensors import CF_NPARAM, ImuConfig
 from quad_env.threads import PARALLEL_MIN_VEHICLES, run_parallel
+from quad_env.validate import count as _count
 from quad_env.validate import number as _num
 from quad_env.envs.settings import (DEFAULT_REWARD_WEIGHTS, INITIAL_STATE_BOUNDS,  # noqa: F401
                                     POSE_FILTER_GAIN, SEED_LIMIT, ObsOptions, Randomization,
@@ -219,9 +220,7 @@ class EnvConfig:
         obs_options = o.obs_options
         action_repeat, position_exp_scale = o.action_repeat, o.position_exp_scale
         self.obs_options = ObsOptions.from_any(obs_options)
-        if (isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer))
-                or action_repeat < 1):
-            raise ValueError(f"action_repeat must be an integer >= 1, got {action_repeat!r}")
+        action_repeat = _count("action_repeat", action_repeat)
         self.action_repeat = int(action_repeat)
         # env steps of one scenario duration: each env step flies action_repeat control periods
         self.default_max_episode_steps = -(-self.default_max_episode_steps // self.action_repeat)

@@ -16,6 +16,7 @@ from quad_env.envs.contract import EnvContract
 from quad_env.envs.core import BatchCore, EnvConfig, check_seed, warn_late_events
 from quad_env.envs.info import vector_info
 from quad_env.envs.options import EnvOptions, env_signature
+from quad_env.validate import count
 from quad_env.envs.quadrotor_env import _DOC_COMMON
 
 __all__ = ["QuadrotorVectorEnv"]
@@ -81,8 +82,7 @@ class QuadrotorVectorEnv(EnvContract, VectorEnv):
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  render_mode: str | None = None, render_indices: Sequence[int] = (0,),
                  **options) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        num_envs = count("num_envs", num_envs)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError:
