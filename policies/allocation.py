@@ -21,10 +21,10 @@ import math
 import numba as nb
 import numpy as np
 
-from quad_env.mixer import PRIORITY_THRUST, mix_into, thrust_interval
+from quad_env.mixer import PRIORITY_THRUST, mix_into, thrust_interval4
 from quad_env.params import QuadrotorParams
 
-__all__ = ["AllocationModel", "feasible_wrench_one", "limit_yaw_one", "limit_yaw_batch",
+__all__ = ["AllocationModel", "WORK_DIM", "feasible_wrench_one", "limit_yaw_batch",
            "mix_priority_one", "mix_priority_batch"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
@@ -44,54 +44,50 @@ class AllocationModel:
         self.n_max = float(params.rotor_speed_max)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _thrust_interval(ainv, tx, ty, tz, fmin, fmax):
     """Collective-thrust interval (lo, hi) that leaves the torque ``(tx, ty, tz)`` feasible
-    (``quad_env.mixer.thrust_interval``)."""
-    tr = np.empty(4)
-    tyaw = np.empty(4)
-    for i in range(4):
-        tr[i] = ainv[4 * i + 1] * tx + ainv[4 * i + 2] * ty
-        tyaw[i] = ainv[4 * i + 3] * tz
-    return thrust_interval(ainv, 0, fmin, fmax, 1.0, 1.0, tr, tyaw)
+    (``quad_env.mixer.thrust_interval4``)."""
+    return thrust_interval4(ainv, 0, fmin, fmax,
+                            ainv[1] * tx + ainv[2] * ty + ainv[3] * tz,
+                            ainv[5] * tx + ainv[6] * ty + ainv[7] * tz,
+                            ainv[9] * tx + ainv[10] * ty + ainv[11] * tz,
+                            ainv[13] * tx + ainv[14] * ty + ainv[15] * tz)
 
 
-@nb.njit(**_JIT)
-def feasible_wrench_one(w, ainv, fmin, fmax):
+#: floats of scratch the output-stage functions take (``work``)
+WORK_DIM = 20
+
+
+@nb.njit(inline="always", **_JIT)
+def feasible_wrench_one(w, ainv, fmin, fmax, work):
     """The output stage: ``w`` (4,) replaced in place by the wrench the nominal rotors give
     under the priority roll/pitch > thrust > yaw (``quad_env.mixer``, ``PRIORITY_THRUST``), so
     that the plant's mixer (which would favour yaw over thrust) gets a feasible wrench. Returns
-    True if changed."""
-    thrusts = np.empty(4)
-    out = np.empty(4)
-    work = np.empty(12)
-    changed = mix_into(ainv, 0, fmin, fmax, w[0], w[1], w[2], w[3], PRIORITY_THRUST, thrusts,
-                       out, work)
+    True if changed; ``work`` is (>= WORK_DIM,) scratch."""
+    out = work[4:8]
+    changed = mix_into(ainv, 0, fmin, fmax, w[0], w[1], w[2], w[3], PRIORITY_THRUST, work[0:4],
+                       out, work[8:20])
     for k in range(4):
         w[k] = out[k]
     return changed
 
 
-#: the former name of the output stage (it clipped the yaw torque only)
-limit_yaw_one = feasible_wrench_one
-
-
 @nb.njit(**_JIT)
 def limit_yaw_batch(wrench, ainv, fmin, fmax):
     """``feasible_wrench_one`` for every row of ``wrench`` (N, 4), in place."""
+    work = np.empty(WORK_DIM)
     for n in range(wrench.shape[0]):
-        feasible_wrench_one(wrench[n], ainv, fmin, fmax)
+        feasible_wrench_one(wrench[n], ainv, fmin, fmax, work)
 
 
-@nb.njit(**_JIT)
-def mix_priority_one(wrench, ainv, fmin, fmax, k_f, n_out):
+@nb.njit(inline="always", **_JIT)
+def mix_priority_one(wrench, ainv, fmin, fmax, k_f, n_out, work):
     """Rotor speed commands ``n_out`` (4,) (rad/s) for the wrench (4,) with the priority
     roll/pitch torque > collective thrust > yaw torque (``quad_env.mixer``). ``wrench`` is not
-    modified."""
-    out = np.empty(4)
-    work = np.empty(12)
+    modified; ``work`` is (>= WORK_DIM,) scratch."""
     mix_into(ainv, 0, fmin, fmax, wrench[0], wrench[1], wrench[2], wrench[3], PRIORITY_THRUST,
-             n_out, out, work)
+             n_out, work[4:8], work[8:20])
     for i in range(4):
         n_out[i] = math.sqrt(n_out[i] / k_f)
 
@@ -99,5 +95,6 @@ def mix_priority_one(wrench, ainv, fmin, fmax, k_f, n_out):
 @nb.njit(**_JIT)
 def mix_priority_batch(wrench, ainv, fmin, fmax, k_f, n_out):
     """``mix_priority_one`` for every row: wrenches (N, 4) -> rotor speeds ``n_out`` (N, 4)."""
+    work = np.empty(WORK_DIM)
     for n in range(wrench.shape[0]):
-        mix_priority_one(wrench[n], ainv, fmin, fmax, k_f, n_out[n])
+        mix_priority_one(wrench[n], ainv, fmin, fmax, k_f, n_out[n], work)

@@ -38,7 +38,7 @@ from quad_env.params import QuadrotorParams
 from quad_env.records import OBS_LAYOUT
 
 from policies import core, laws
-from policies.allocation import AllocationModel, feasible_wrench_one, mix_priority_one
+from policies.allocation import WORK_DIM, AllocationModel, feasible_wrench_one, mix_priority_one
 from policies.gains import GeometricGains
 from policies.linalg import JIT
 from policies.records import (CONTROLLER_STATE, IN_DIM, IN_FIELDS, IN_W, N_MATRICES, N_VECTORS,
@@ -75,20 +75,20 @@ def _clip1(x):
 
 
 @nb.njit(**_JIT)
-def _predict_one(obs, idx, st, nst, g, dt, o, inp, wr, nr, V, M, act):
+def _predict_one(obs, idx, st, nst, g, dt, o, inp, wr, nr, V, M, act, mw):
     for k in range(IN_DIM):
         inp[k] = obs[idx[k]]
     core.control_one(inp, st, g, dt, wr, nst, V, M)
     mode = int(o[OUT_MODE])
     ainv = o[OUT_AINV:OUT_AINV + 16]
     if mode == 1:
-        mix_priority_one(wr, ainv, o[OUT_FMIN], o[OUT_FMAX], o[OUT_KF], nr)
+        mix_priority_one(wr, ainv, o[OUT_FMIN], o[OUT_FMAX], o[OUT_KF], nr, mw)
         span = o[OUT_NMAX] - o[OUT_NMIN]
         for i in range(4):
             act[i] = _clip1(2.0 * (nr[i] - o[OUT_NMIN]) / span - 1.0)
         return
     if mode == 0 and o[OUT_YAWLIM] > 0.5:
-        feasible_wrench_one(wr, ainv, o[OUT_FMIN], o[OUT_FMAX])
+        feasible_wrench_one(wr, ainv, o[OUT_FMIN], o[OUT_FMAX], mw)
     if mode == 0:  # not clipped: the plant's mixer decides what the rotors give
         act[0] = 2.0 * wr[0] / o[OUT_MAXF] - 1.0
         for k in range(3):
@@ -113,12 +113,12 @@ def _first_bad_row(obs, st):
 
 
 @nb.njit(**_JIT)
-def _predict_serial(obs, idx, st, nst, g, dt, o, act, inp, wr, nr, V, M):
+def _predict_serial(obs, idx, st, nst, g, dt, o, act, inp, wr, nr, V, M, mw):
     bad = _first_bad_row(obs, st)
     if bad >= 0:
         return bad
     for i in range(obs.shape[0]):
-        _predict_one(obs[i], idx, st[i], nst[i], g, dt, o, inp, wr, nr, V, M, act[i])
+        _predict_one(obs[i], idx, st[i], nst[i], g, dt, o, inp, wr, nr, V, M, act[i], mw)
     return -1
 
 
@@ -135,10 +135,11 @@ def _predict_parallel(obs, idx, st, nst, g, dt, o, act):
         nr = np.empty(4)
         V = np.empty((N_VECTORS, 3))
         M = np.empty((N_MATRICES, 3, 3))
+        mw = np.empty(WORK_DIM)
         lo = b * n // nblocks
         hi = (b + 1) * n // nblocks
         for i in range(lo, hi):
-            _predict_one(obs[i], idx, st[i], nst[i], g, dt, o, inp, wr, nr, V, M, act[i])
+            _predict_one(obs[i], idx, st[i], nst[i], g, dt, o, inp, wr, nr, V, M, act[i], mw)
     return -1
 
 
@@ -284,6 +285,7 @@ class GeometricPolicy:
         self._wr = np.empty(4)
         self._nr = np.empty(4)
         self._V, self._M = core.workspace()
+        self._mw = np.empty(WORK_DIM)
 
     # ---- construction from an environment ----------------------------------------------------
     @classmethod
@@ -389,7 +391,7 @@ class GeometricPolicy:
                                         self.ctrl_dt, self._o, act)
         else:
             bad = _predict_serial(obs, self._idx, st, nst, self._g, self.ctrl_dt, self._o, act,
-                                  self._inp, self._wr, self._nr, self._V, self._M)
+                                  self._inp, self._wr, self._nr, self._V, self._M, self._mw)
         if bad >= 0:
             what = "observation" if not np.all(np.isfinite(obs[bad])) else "state"
             raise ValueError(f"non-finite {what} in row {bad}: refusing to compute an action")

@@ -26,7 +26,8 @@ import numba as nb
 
 from quad_env.records import P_AINV, P_KF, P_NMAX, P_NMIN
 
-__all__ = ["PRIORITY_YAW", "PRIORITY_THRUST", "mix_into", "mix_wrench", "thrust_interval"]
+__all__ = ["PRIORITY_YAW", "PRIORITY_THRUST", "mix_into", "mix_wrench", "thrust_interval",
+           "thrust_interval4"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
@@ -34,28 +35,39 @@ PRIORITY_YAW = 0  #: roll/pitch > yaw > thrust (the plant)
 PRIORITY_THRUST = 1  #: roll/pitch > thrust > yaw (the controllers' output stage)
 
 
-@nb.njit(**_JIT)
-def thrust_interval(ainv, ao, fmin, fmax, scale_rp, scale_y, tr, ty):
-    """Interval of collective thrust f for which ``f c + t`` lies in the rotor thrust limits,
-    with torque part ``t = scale_rp * tr + scale_y * ty`` (``c`` the first column of
-    ``A^-1``); returns (lo, hi), empty (lo > hi) when no thrust fits."""
-    lo = -1e300
-    hi = 1e300
-    for i in range(4):
-        c = ainv[ao + 4 * i]
-        t = scale_rp * tr[i] + scale_y * ty[i]
-        if c > 0.0:
-            lo = max(lo, (fmin - t) / c)
-            hi = min(hi, (fmax - t) / c)
-        elif c < 0.0:
-            lo = max(lo, (fmax - t) / c)
-            hi = min(hi, (fmin - t) / c)
-        elif t < fmin or t > fmax:
-            return 1.0, -1.0
+@nb.njit(inline="always", **_JIT)
+def _rotor_interval(c, t, fmin, fmax, lo, hi):
+    """(lo, hi) narrowed by one rotor: ``f c + t`` in ``[fmin, fmax]``; empty if impossible."""
+    if c > 0.0:
+        return max(lo, (fmin - t) / c), min(hi, (fmax - t) / c)
+    if c < 0.0:
+        return max(lo, (fmax - t) / c), min(hi, (fmin - t) / c)
+    if t < fmin or t > fmax:
+        return 1.0, -1.0
     return lo, hi
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
+def thrust_interval4(ainv, ao, fmin, fmax, t0, t1, t2, t3):
+    """Interval of collective thrust f for which every ``f c_i + t_i`` lies in the rotor
+    thrust limits (``c`` the first column of ``A^-1``, ``t_i`` rotor i's torque part); returns
+    (lo, hi), empty (lo > hi) when no thrust fits."""
+    lo, hi = _rotor_interval(ainv[ao], t0, fmin, fmax, -1e300, 1e300)
+    lo, hi = _rotor_interval(ainv[ao + 4], t1, fmin, fmax, lo, hi)
+    lo, hi = _rotor_interval(ainv[ao + 8], t2, fmin, fmax, lo, hi)
+    lo, hi = _rotor_interval(ainv[ao + 12], t3, fmin, fmax, lo, hi)
+    return lo, hi
+
+
+@nb.njit(inline="always", **_JIT)
+def thrust_interval(ainv, ao, fmin, fmax, scale_rp, scale_y, tr, ty):
+    """``thrust_interval4`` with torque parts ``t_i = scale_rp * tr[i] + scale_y * ty[i]``."""
+    return thrust_interval4(ainv, ao, fmin, fmax, scale_rp * tr[0] + scale_y * ty[0],
+                            scale_rp * tr[1] + scale_y * ty[1], scale_rp * tr[2] + scale_y * ty[2],
+                            scale_rp * tr[3] + scale_y * ty[3])
+
+
+@nb.njit(inline="always", **_JIT)
 def _rotor_bounds(ainv, ao, fmin, fmax, i, a, b):
     """Rotor ``i``'s interval of collective thrust ``[lo0 + lo1 s, hi0 + hi1 s]`` when its
     torque part is ``a + s b`` (requires ``A^-1[i, 0] != 0``)."""
@@ -65,7 +77,7 @@ def _rotor_bounds(ainv, ao, fmin, fmax, i, a, b):
     return (fmax - a) / c, -b / c, (fmin - a) / c, -b / c
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _max_feasible_scale(ainv, ao, fmin, fmax, a, b):
     """Largest ``s`` in [0, 1] for which rotor torque parts ``a + s b`` leave a non-empty
     collective-thrust interval, assuming ``s = 0`` does. Closed form: every pair of rotor
@@ -89,7 +101,7 @@ def _max_feasible_scale(ainv, ao, fmin, fmax, a, b):
     return max(s, 0.0)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _yaw_scale_at(ainv, ao, fmin, fmax, f, tr, ty):
     """Largest ``s`` in [0, 1] for which ``f c + tr + s ty`` lies in the rotor limits
     (``s = 0`` assumed feasible)."""
@@ -103,7 +115,7 @@ def _yaw_scale_at(ainv, ao, fmin, fmax, f, tr, ty):
     return min(max(s, 0.0), 1.0)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def mix_into(ainv, ao, fmin, fmax, f, tx, ty_, tz, priority, thrusts_out, wrench_out, work):
     """Rotor thrusts ``thrusts_out`` (4,) (N) for the wrench ``(f, tau)`` with ``priority``,
     and the wrench they give, ``wrench_out`` (4,) = ``[f, s_rp tau_x, s_rp tau_y, s_y tau_z]``.
