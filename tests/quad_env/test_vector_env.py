@@ -112,16 +112,23 @@ def test_determinism_500_steps_and_seed_dependence():
     assert not np.array_equal(a[-1][0], c[-1][0])
 
 
-def test_masked_reset():
-    n = 4
+def _twins(n: int, seed: int, steps: int, stream_seed: int, flown: int):
+    """Two vector envs on random tracks flown alike for ``flown`` steps of one action stream:
+    (env, twin, stream, the env's last step)."""
     env = QuadrotorVectorEnv(n, "random-track")
     twin = QuadrotorVectorEnv(n, "random-track")
-    env.reset(seed=0)
-    twin.reset(seed=0)
-    stream = list(action_stream(n, 60, seed=2))
-    for a in stream[:30]:
+    env.reset(seed=seed)
+    twin.reset(seed=seed)
+    stream = list(action_stream(n, steps, seed=stream_seed))
+    for a in stream[:flown]:
         last = env.step(a)
         twin.step(a)
+    return env, twin, stream, last
+
+
+def test_masked_reset():
+    n = 4
+    env, twin, stream, last = _twins(n, seed=0, steps=60, stream_seed=2, flown=30)
     mask = np.array([False, True, False, True])
     obs, info = env.reset(options={"reset_mask": mask})
     assert np.array_equal(obs[~mask], last[0][~mask])  # untouched rows: current observation
@@ -194,14 +201,7 @@ def test_same_step_autoreset_semantics():
 
 def test_nan_row_is_isolated():
     n = 4
-    env = QuadrotorVectorEnv(n, "random-track")
-    twin = QuadrotorVectorEnv(n, "random-track")
-    env.reset(seed=9)
-    twin.reset(seed=9)
-    stream = list(action_stream(n, 25, seed=4))
-    for a in stream[:20]:
-        prev = env.step(a)
-        twin.step(a)
+    env, twin, stream, prev = _twins(n, seed=9, steps=25, stream_seed=4, flown=20)
     bad = stream[20].copy()
     bad[2, 1] = np.nan
     r1 = env.step(bad)
