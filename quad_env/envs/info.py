@@ -35,41 +35,49 @@ _J, _W, _PE = rec.Y_J, rec.Y_WRENCH, rec.Y_PERR
 _TERMS = slice(rec.Y_TERMS, rec.Y_TERMS + rec.N_TERMS)
 
 
-def _single_views(fields: dict[str, tuple[int, int]]):
-    """[(key, start, stop, kind)] of a template; kind 0: a scalar, 1: a vector, 2: a 3x3."""
-    return [(k, o, o + max(w, 1), 0 if w == 0 else (2 if w == 9 else 1))
-            for k, (o, w) in fields.items()]
+def _group_source(fields: dict[str, tuple[int, int]]) -> str:
+    """Source of a dict display reading a template's fields from ``y`` / ``v`` (literal
+    offsets, computed from the records here)."""
+    items = []
+    for k, (o, w) in fields.items():
+        if w == 0:
+            items.append(f"{k!r}: v[{o}]")
+        elif w == 9:
+            items.append(f"{k!r}: y[{o}:{o + 9}].reshape(3, 3)")
+        else:
+            items.append(f"{k!r}: y[{o}:{o + w}]")
+    return "{" + ", ".join(items) + "}"
 
 
-_STATE_VIEWS = _single_views(_STATE_FIELDS)
-_REF_VIEWS = _single_views(_REF_FIELDS)
-
-
-def _single_group(y: np.ndarray, v: list, views) -> dict[str, Any]:
-    return {k: (v[a] if kind == 0 else y[a:b] if kind == 1 else y[a:b].reshape(3, 3))
-            for k, a, b, kind in views}
-
-
-def single_info(Y: np.ndarray) -> dict[str, Any]:
-    """The ``info`` dict of a one-vehicle output ``Y`` (1, YD), not reused afterwards: the
-    arrays in the dict are views of it."""
+# ``single_info`` runs once per step of a single env: a function with the offsets as literals
+# (generated from the records at import) costs ~2 us less per step than looking them up
+_SINGLE_INFO_SRC = f"""
+def single_info(Y):
     y = Y[0]
     v = y.tolist()
-    return {
-        "reward_terms": dict(zip(rec.REWARD_TERMS, v[_TERMS])),
-        "termination": rec.TERMINATION_REASONS[int(v[rec.Y_CODE])],
-        "time": v[rec.Y_TIME],
-        "true_mass": v[rec.Y_MASS],
-        "true_inertia": y[_J:_J + 9].reshape(3, 3),
-        "applied_wrench": y[_W:_W + 4],
-        "saturated": v[rec.Y_SAT] != 0.0,
-        "position_error": y[_PE:_PE + 3],
-        "state": _single_group(y, v, _STATE_VIEWS),
-        "reference": _single_group(y, v, _REF_VIEWS),
-        "wind": y[rec.Y_WIND:rec.Y_WIND + 3],
-        "aero_force": y[rec.Y_AERO:rec.Y_AERO + 3],
-        "aero_torque": y[rec.Y_AERO + 3:rec.Y_AERO + 6],
-    }
+    return {{
+        "reward_terms": dict(zip(REWARD_TERMS, v[{rec.Y_TERMS}:{rec.Y_TERMS + rec.N_TERMS}])),
+        "termination": TERMINATION_REASONS[int(v[{rec.Y_CODE}])],
+        "time": v[{rec.Y_TIME}],
+        "true_mass": v[{rec.Y_MASS}],
+        "true_inertia": y[{_J}:{_J + 9}].reshape(3, 3),
+        "applied_wrench": y[{_W}:{_W + 4}],
+        "saturated": v[{rec.Y_SAT}] != 0.0,
+        "position_error": y[{_PE}:{_PE + 3}],
+        "state": {_group_source(_STATE_FIELDS)},
+        "reference": {_group_source(_REF_FIELDS)},
+        "wind": y[{rec.Y_WIND}:{rec.Y_WIND + 3}],
+        "aero_force": y[{rec.Y_AERO}:{rec.Y_AERO + 3}],
+        "aero_torque": y[{rec.Y_AERO + 3}:{rec.Y_AERO + 6}],
+    }}
+"""
+_ns: dict[str, Any] = {"REWARD_TERMS": rec.REWARD_TERMS,
+                       "TERMINATION_REASONS": rec.TERMINATION_REASONS}
+exec(compile(_SINGLE_INFO_SRC, __file__ + ":single_info", "exec"), _ns)  # noqa: S102
+single_info = _ns["single_info"]
+single_info.__doc__ = """The ``info`` dict of a one-vehicle output ``Y`` (1, YD), not reused
+afterwards: the arrays in the dict are views of it (``records.INFO`` by name)."""
+single_info.__module__ = __name__
 
 
 def _vfield(Y: np.ndarray, off: int, width: int):
