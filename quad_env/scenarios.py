@@ -191,36 +191,9 @@ def params_at(base: QuadrotorParams, events, t: float) -> dict:
         dict with ``mass`` (kg), ``inertia`` ((3, 3) array, kg m^2), ``k_f``, ``k_tau`` and
         ``motor_time_constant`` (s).
     """
-    t = float(t)
-    evs = sorted(events, key=lambda e: e.time)  # stable: ties keep their order
-    out = {}
-    for name in _PARAM_FIELDS:
-        base_val = np.array(base.inertia) if name == "inertia" else float(getattr(base, name))
-        # the latest event at or before t that sets this field, and the value before it
-        before, current = base_val, None
-        for ev in evs:
-            target = getattr(ev, name)
-            if target is None:
-                continue
-            if ev.time > t:
-                break
-            if current is not None:
-                before = _ramp_value(current, ev.time)
-            current = (ev.time, ev.ramp_duration, before, target)
-        out[name] = base_val if current is None else _ramp_value(current, t)
-        if name == "inertia":
-            out[name] = np.array(out[name], dtype=np.float64)
-        else:
-            out[name] = float(out[name])
-    return out
+    from quad_env import airframe  # the one implementation (compiled; the env runs it too)
 
-
-def _ramp_value(state, t: float):
-    t0, ramp, before, target = state
-    if ramp == 0.0 or t >= t0 + ramp:
-        return target
-    frac = (t - t0) / ramp
-    return before + (target - before) * frac
+    return airframe.params_at(base, events, t)
 
 
 _IDENTITY = np.eye(3)

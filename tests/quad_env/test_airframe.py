@@ -8,6 +8,32 @@ from quad_env.params import QuadrotorParams
 from quad_env.scenarios import ParamEvent, params_at
 
 
+def _reference_params_at(base, events, t):
+    """The event semantics written out in plain Python (the oracle of the compiled kernel):
+    events in time order, ties in the given order; a jump at t >= time; a ramp from the value
+    in force at its start (maybe mid-ramp of an earlier event) to its target."""
+    def ramp(state, t):
+        t0, dur, before, target = state
+        return target if dur == 0.0 or t >= t0 + dur else before + (target - before) * ((t - t0) / dur)
+
+    evs = sorted(events, key=lambda e: e.time)
+    out = {}
+    for name in ("mass", "inertia", "k_f", "k_tau", "motor_time_constant"):
+        base_val = np.array(base.inertia) if name == "inertia" else float(getattr(base, name))
+        before, current = base_val, None
+        for ev in evs:
+            target = getattr(ev, name)
+            if target is None:
+                continue
+            if ev.time > t:
+                break
+            if current is not None:
+                before = ramp(current, ev.time)
+            current = (ev.time, ev.ramp_duration, before, target)
+        out[name] = base_val if current is None else ramp(current, t)
+    return out
+
+
 @pytest.mark.parametrize("make", [QuadrotorParams.mambo, QuadrotorParams.crazyflie])
 def test_allocation_matches_the_airframe_definition(make):
     p = make()
@@ -37,8 +63,8 @@ def test_compiled_events_agree_with_the_scenario_semantics():
         ParamEvent(time=5.0, inertia=J),
     ]
     for t in np.linspace(0.0, 6.0, 97):
-        want = params_at(p, events, t)
-        got = airframe.params_at(p, events, t)
+        want = _reference_params_at(p, events, t)
+        got = params_at(p, events, t)  # scenarios.params_at runs airframe.params_at
         for k in ("mass", "k_f", "k_tau", "motor_time_constant"):
             assert got[k] == pytest.approx(want[k], rel=1e-15, abs=0.0), (k, t)
         np.testing.assert_allclose(got["inertia"], want["inertia"], rtol=1e-15, atol=0.0)
