@@ -10,9 +10,11 @@ unchanged on single and vector environments.
 
 Action types (the environment's ``action_type``; scaling by the NOMINAL airframe, as the env):
 
-* ``thrust_torque``: ``a0 = 2 f / max_thrust - 1``, ``a_k = tau_k / max_torque_k``, clipped.
-  With ``yaw_limit`` (default) the yaw torque is first clipped to what the rotors can add at the
-  commanded thrust (``policies.allocation``), so that a yaw demand never costs thrust.
+* ``thrust_torque``: ``a0 = 2 f / max_thrust - 1``, ``a_k = tau_k / max_torque_k``, not clipped
+  (the plant's mixer decides what the rotors give). With ``yaw_limit`` (default) the wrench is
+  first replaced by what the nominal rotors give under roll/pitch > thrust > yaw
+  (``policies.allocation``, the one mixer with ``PRIORITY_THRUST``), so that a yaw demand never
+  costs thrust.
 * ``motor_speeds``: the policy applies a mixer with the priority roll/pitch > thrust > yaw to the
   nominal airframe and outputs normalized rotor speeds.
 * ``ctbr``: collective thrust as above and body-rate commands from the attitude loop,
@@ -221,8 +223,8 @@ class GeometricPolicy:
         obs_layout: name -> slice of the observation (default ``DEFAULT_OBS_LAYOUT``).
         action_type: ``"thrust_torque"``, ``"motor_speeds"`` or ``"ctbr"``.
         ctbr_max_rates: (3,) rad/s scaling of ``ctbr`` rate commands (required for ``ctbr``).
-        yaw_limit: clip the yaw torque to what the rotors can add at the commanded thrust
-            (``thrust_torque`` only; see ``policies.allocation``).
+        yaw_limit: the output stage: the wrench the nominal rotors give under roll/pitch >
+            thrust > yaw (``thrust_torque`` only; see ``policies.allocation``).
     """
 
     law: ClassVar[int] = -1
