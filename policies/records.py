@@ -241,7 +241,7 @@ OUTPUT_STAGE = Record("output_stage", [
     Field("max_torque", 3, "N m"),
     Field("ctbr_max_rates", 3, "rate-command scaling (rad/s)"),
     Field("k_att", 3, "ctbr: diag(K_r)/diag(K_w) (1/s)"),
-    Field("yaw_limit", 1, "1: clip the yaw torque to what the rotors add at the thrust"),
+    Field("yaw_limit", 1, "1: the output stage (the feasible wrench, roll/pitch > thrust > yaw)"),
     Field("rotor_thrust_min", 1, "N"),
     Field("rotor_thrust_max", 1, "N"),
     Field("k_f", 1, "rotor thrust coefficient"),
