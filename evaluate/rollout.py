@@ -215,7 +215,8 @@ def fly(scenario, controller: str = "adaptive", *, gains=None, num_vehicles: int
             if diverged.all():
                 pad_at = k  # the last sample recorded
                 break
-        obs = np.where(diverged[:, None], np.nan_to_num(obs), obs)
+        if diverged.any():  # a parked vehicle may observe non-finite values
+            obs = np.where(diverged[:, None], np.nan_to_num(obs), obs)
     env.close()
     rec_.controller_series(pol)
     if pad_at is not None:

@@ -24,8 +24,8 @@ import numpy as np
 from quad_env.mixer import PRIORITY_THRUST, mix_into, thrust_interval4
 from quad_env.params import QuadrotorParams
 
-__all__ = ["AllocationModel", "WORK_DIM", "feasible_wrench_one", "limit_yaw_batch",
-           "mix_priority_one", "mix_priority_batch"]
+__all__ = ["AllocationModel", "WORK_DIM", "feasible_wrench_one",
+           "mix_priority_one"]
 
 _JIT = dict(cache=True, nogil=True, error_model="numpy")
 
@@ -73,13 +73,6 @@ def feasible_wrench_one(w, ainv, fmin, fmax, work):
     return changed
 
 
-@nb.njit(**_JIT)
-def limit_yaw_batch(wrench, ainv, fmin, fmax):
-    """``feasible_wrench_one`` for every row of ``wrench`` (N, 4), in place."""
-    work = np.empty(WORK_DIM)
-    for n in range(wrench.shape[0]):
-        feasible_wrench_one(wrench[n], ainv, fmin, fmax, work)
-
 
 @nb.njit(inline="always", **_JIT)
 def mix_priority_one(wrench, ainv, fmin, fmax, k_f, n_out, work):
@@ -90,11 +83,3 @@ def mix_priority_one(wrench, ainv, fmin, fmax, k_f, n_out, work):
              n_out, work[4:8], work[8:20])
     for i in range(4):
         n_out[i] = math.sqrt(n_out[i] / k_f)
-
-
-@nb.njit(**_JIT)
-def mix_priority_batch(wrench, ainv, fmin, fmax, k_f, n_out):
-    """``mix_priority_one`` for every row: wrenches (N, 4) -> rotor speeds ``n_out`` (N, 4)."""
-    work = np.empty(WORK_DIM)
-    for n in range(wrench.shape[0]):
-        mix_priority_one(wrench[n], ainv, fmin, fmax, k_f, n_out[n], work)

@@ -117,13 +117,6 @@ class Record:
             hi[s] = h
         return lo, hi
 
-    def docs_table(self, start: int = 0) -> list[tuple[str, str, str]]:
-        """(slice text, name, doc) rows, as the READMEs' observation tables list them."""
-        rows = []
-        for f in self.fields:
-            s = self.slice(f.name)
-            rows.append((f"{start + s.start}:{start + s.stop}", f.name, f.doc))
-        return rows
 
 
 def _resolve(bound: Any, config: Any, field: str):

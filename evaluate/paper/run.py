@@ -44,7 +44,6 @@ def _summarize(spec: RunSpec, res: dict, sc) -> dict:
     from evaluate.rollout import tracking_mse
 
     t = res["t"]
-    dt = float(res["ctrl_dt"])
     n = spec.num_vehicles
     div = np.asarray(res["diverged"], dtype=bool)
     tdiv = np.asarray(res["diverged_time"], dtype=np.float64)

@@ -32,7 +32,6 @@ _REASONS = np.array(rec.TERMINATION_REASONS, dtype=object)
 
 
 _J, _W, _PE = rec.Y_J, rec.Y_WRENCH, rec.Y_PERR
-_TERMS = slice(rec.Y_TERMS, rec.Y_TERMS + rec.N_TERMS)
 
 
 def _group_source(fields: dict[str, tuple[int, int]]) -> str:
