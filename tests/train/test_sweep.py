@@ -166,6 +166,14 @@ def _driver(args: list[str], log: Path) -> subprocess.Popen:
                             stdout=open(log, "wb"), stderr=subprocess.STDOUT, start_new_session=True)
 
 
+def _steps(checkpoint: Path) -> int | None:
+    """The checkpoint's step count; None when a trial pruned it while we looked."""
+    try:
+        return json.loads((checkpoint / "state.json").read_text())["num_timesteps"]
+    except FileNotFoundError:
+        return None
+
+
 def _trial_dirs(out: Path) -> dict[str, Path]:
     return {d.name: d for d in (out / "runs").glob("*") if d.is_dir()}
 
@@ -193,8 +201,7 @@ def test_sweep_2x2_killed_mid_sweep_resumes_without_retraining(tmp_path):
             # (a checkpoint with at least 4096 of the 8192 steps still to go, so that the trial
             # cannot finish before the kill lands)
             partial = {k: latest_checkpoint(d) for k, d in dirs.items() if k not in done}
-            partial = {k: c for k, c in partial.items()
-                       if c is not None and json.loads((c / "state.json").read_text())["num_timesteps"] <= 4096}
+            partial = {k: c for k, c in partial.items() if c is not None and (_steps(c) or 1e9) <= 4096}
             if done and partial:
                 break
             assert proc.poll() is None, (tmp_path / "first.log").read_text()[-3000:]
@@ -205,8 +212,14 @@ def test_sweep_2x2_killed_mid_sweep_resumes_without_retraining(tmp_path):
         _kill_session(proc.pid)  # the local Ray's processes die with their driver; make sure
         before = {k: ((dirs[k] / "run.json").read_bytes(), (dirs[k] / "sweep_result.json").read_bytes())
                   for k in done}
-        ckpt_steps = {k: json.loads((c / "state.json").read_text())["num_timesteps"] for k, c in partial.items()}
-        assert all(0 < s <= 4096 for s in ckpt_steps.values()), ckpt_steps
+        # (read the latest checkpoint again: between the poll and the kill the trial may have
+        # written a newer one and pruned the one seen above)
+        ckpt_steps = {}
+        for k in partial:
+            c = latest_checkpoint(dirs[k])
+            assert c is not None and not (dirs[k] / "sweep_result.json").exists(), k
+            ckpt_steps[k] = json.loads((c / "state.json").read_text())["num_timesteps"]
+        assert all(0 < s < 8192 for s in ckpt_steps.values()), ckpt_steps
 
         # 2. rerun with --resume (the sweep file is read back from the folder)
         proc = _driver(["--resume", *common], tmp_path / "resume.log")
