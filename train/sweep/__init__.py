@@ -30,7 +30,15 @@ Training keys: the fields of ``train.config.TrainConfig`` (``algo``, ``env_id`` 
 ``residual_scale``, ``eval_tracks``, ...); ``hp.NAME`` (or ``hyperparams.NAME``) is an algorithm
 hyperparameter, ``env_kwargs.A.B`` (and ``eval_env_kwargs.A.B``) a training env keyword, merged
 into the hyperparameter file's entry. ``algo``, ``env_id`` and ``residual`` pick that entry
-(``train/configs/<algo>.yml``, or ``config_file``), exactly as on the command line.
+(``train/configs/<algo>.yml``, or ``config_file``), exactly as on the command line; ``entry``
+names the key itself (``--entry``). A grid over ``variant`` pairs keys instead of crossing them:
+each value is a mapping of training keys set together::
+
+    grid:
+      variant:
+        - {entry: "quad_env/RandomTrack-v0:scratch-ctbr50"}
+        - {entry: "quad_env/RandomTrack-v0:residual-command", residual: adaptive}
+      seed: [0, 1, 2]                  # 2 variants x 3 seeds = 6 trials
 
 Output folder (``--out``, default ``runs/sweeps/<name>``)::
 

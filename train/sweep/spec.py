@@ -12,6 +12,10 @@ from typing import Any
 #: Training keys with a nested mapping (``hp.NAME``, ``env_kwargs.A.B``).
 _DICT_FIELDS = ("hyperparams", "env_kwargs", "eval_env_kwargs")
 _ALIASES = {"env": "env_id", "config": "config_file", "hp": "hyperparams"}
+#: Training keys that are not ``TrainConfig`` fields: ``entry`` (the hyperparameter file's key, as
+#: ``python -m train --entry``) and ``variant`` (a mapping of training keys set together, so that
+#: a grid over variants pairs keys instead of crossing them, e.g. an entry with its ``residual``).
+_EXTRA_KEYS = ("entry", "variant")
 #: TrainConfig fields a sweep does not set (the sweep decides them).
 _NOT_SWEPT = ("out", "progress_bar")
 #: Fields that may differ between a run folder's config and the trial's (they do not change results).
@@ -62,7 +66,11 @@ def canonical_key(key: str) -> tuple[str, ...]:
     if not parts or any(not p for p in parts):
         raise ValueError(f"bad training key {key!r}")
     head = _ALIASES.get(parts[0], parts[0])
-    fields = {f.name for f in dataclasses.fields(TrainConfig)} - set(_NOT_SWEPT)
+    if head in _EXTRA_KEYS:
+        if len(parts) > 1:
+            raise ValueError(f"training key {key!r}: {head} takes no dotted sub-key")
+        return (head,)
+    fields = ({f.name for f in dataclasses.fields(TrainConfig)} - set(_NOT_SWEPT)) | set(_EXTRA_KEYS)
     if head not in fields:
         raise ValueError(f"unknown training key {key!r}; known: {', '.join(sorted(fields))} "
                          f"(hp.NAME for a hyperparameter, env_kwargs.NAME for an env keyword)")
@@ -91,7 +99,12 @@ def _nested(keys: dict) -> dict:
     out: dict = {}
     for k, v in keys.items():
         path = canonical_key(k)
-        if len(path) == 1 and path[0] in _DICT_FIELDS:
+        if path == ("variant",):
+            if not (isinstance(v, dict) and v) or any(canonical_key(x) == ("variant",) for x in v):
+                raise ValueError(f"variant expects a non-empty mapping of training keys (no variant "
+                                 f"inside), got {v!r}")
+            out = _deep_merge(out, _nested(v))
+        elif len(path) == 1 and path[0] in _DICT_FIELDS:
             if not isinstance(v, dict):
                 raise ValueError(f"training key {k!r} expects a mapping, got {v!r}")
             _set_path(out, path, _deep_merge(_get(out, path) or {}, v))
@@ -136,6 +149,8 @@ def load_spec(source: str | os.PathLike | dict) -> SweepSpec:
         canonical_key(k)
         if not isinstance(values, list) or not values:
             raise ValueError(f"{where}: grid.{k} must be a non-empty list of values, got {values!r}")
+        for v in values:
+            _nested({k: v})
     for k, dist in spec.search.items():
         canonical_key(k)
         if not (isinstance(dist, dict) and len(dist) == 1 and next(iter(dist)) in _DISTRIBUTIONS):

@@ -24,18 +24,28 @@ def _value_text(v: Any) -> str:
     return str(v)
 
 
+def _flat(params: dict) -> dict:
+    """The trial's parameters with a ``variant``'s keys in place of it (for names and labels)."""
+    out = {k: v for k, v in params.items() if canonical_key(k) != ("variant",)}
+    for k, v in params.items():
+        if canonical_key(k) == ("variant",):
+            out.update(v)
+    return out
+
+
 def trial_key(params: dict) -> str:
     """The folder name of a trial: its parameters (sorted, readable, shortened) and a hash of
     them, so that the same parameters always map to the same run folder."""
     digest = hashlib.sha1(json.dumps(params, sort_keys=True, default=str).encode()).hexdigest()[:8]
-    text = ",".join(f"{k}={_value_text(params[k])}" for k in sorted(params)) or "base"
+    flat = _flat(params)
+    text = ",".join(f"{k}={_value_text(flat[k])}" for k in sorted(flat)) or "base"
     text = re.sub(r"[^A-Za-z0-9._=,+-]", "_", text)[:80]
     return f"{text}-{digest}"
 
 
 def config_label(params: dict) -> str:
     """The configuration a trial belongs to: its parameters other than the seed."""
-    rest = {k: v for k, v in params.items() if canonical_key(k) != ("seed",)}
+    rest = {k: v for k, v in _flat(params).items() if canonical_key(k) != ("seed",)}
     return ", ".join(f"{k}={_value_text(rest[k])}" for k in sorted(rest)) or "base"
 
 
@@ -49,6 +59,7 @@ def build_trial_config(base: dict, params: dict, out: str | os.PathLike,
     algo = merged.pop("algo", None) or "ppo"
     env_id = merged.pop("env_id", None) or "quad_env/RandomTrack-v0"
     residual = merged.pop("residual", None)
+    entry = merged.pop("entry", None)
     merged.pop("config_file", None)
     hp = merged.pop("hyperparams", None)
     extra = {k: merged.pop(k) for k in ("env_kwargs", "eval_env_kwargs") if k in merged}
@@ -57,7 +68,7 @@ def build_trial_config(base: dict, params: dict, out: str | os.PathLike,
             merged[k] = int(float(merged[k]))
     cfg = build_config(algo=algo, env_id=env_id, residual=residual, config_file=config_file,
                        overrides={**merged, "hyperparams": hp or None, "out": str(out),
-                                  "progress_bar": False})
+                                  "progress_bar": False}, entry=entry)
     for k, v in extra.items():
         setattr(cfg, k, _deep_merge(getattr(cfg, k) or {}, v))
     return cfg
