@@ -15,7 +15,9 @@ vector env (sub-env i seeded ``seed + i``), one episode each.
 Metrics per episode: position MSE per axis over the tracking phase (``t >= 10 s`` on the helix
 and figure-8, the whole flight otherwise), final position error, crash (terminated before the
 time limit), control effort (time-mean collective thrust in N and RMS body torque in N m, from
-the applied wrench). Reported as the mean (and standard deviation) over the episodes that did
+the applied wrench), smoothness (mean step-to-step action change ``|a_t - a_{t-1}|`` in the
+policy's own action units, and the rate at which the applied roll/pitch torque flips sign from
+one control period to the next). Reported as the mean (and standard deviation) over the episodes that did
 not crash, with the crash rate beside it.
 
 Outputs in ``--out`` (default ``results/compare``): ``compare.md``, ``compare.csv``,
@@ -172,7 +174,7 @@ def evaluate_one(factory: Callable, track_name: str, condition: str, episodes: i
         while not m.done.all():
             action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
             obs, _r, term, trunc, info = env.step(np.asarray(action, dtype=np.float32))
-            m.add_batch(info, term, trunc)
+            m.add_batch(info, term, trunc, action=action)
             start = np.zeros(episodes, dtype=bool)
             steps += 1
     finally:
@@ -200,6 +202,8 @@ def summarize(r: dict) -> dict:
     stat("final_error", r["final_error"][ok])
     stat("effort_thrust", r["effort_thrust"][ok])
     stat("effort_torque", r["effort_torque"][ok])
+    stat("action_change", r["action_change"][ok])
+    stat("torque_flip_rate", r["torque_flip_rate"][ok])
     out["per_episode_mse"] = [float(v) if ok[i] else None for i, v in enumerate(r["mse"].sum(axis=1))]
     return out
 
@@ -288,7 +292,7 @@ def learned_rows(cases, episodes: int = 10, seed: int = 0, names=None, duration:
 # --------------------------------------------------------------------------------------------
 CSV_FIELDS = ["policy", "track", "condition", "episodes", "n_ok", "crash_rate", "mse", "mse_std",
               "mse_x", "mse_y", "mse_z", "final_error", "final_error_std", "effort_thrust",
-              "effort_torque", "steps", "wall_time", "error"]
+              "effort_torque", "action_change", "torque_flip_rate", "steps", "wall_time", "error"]
 
 
 def _fmt(v, spec=".3g") -> str:
@@ -302,7 +306,8 @@ def format_markdown(rows: list[dict], episodes: int) -> str:
              f"{episodes} seeds per track and condition (one episode each). Position MSE per axis "
              "(m^2) over the tracking phase (t >= 10 s on the helix and figure-8, the whole flight "
              "otherwise), mean +- std over the episodes that did not crash; final error (m); crash "
-             "rate; effort: mean thrust (N) and RMS torque (mN m).", ""]
+             "rate; effort: mean thrust (N) and RMS torque (mN m); smoothness: mean |a_t - a_{t-1}| "
+             "(the policy's action units) and the roll/pitch torque sign-flip rate per control period.", ""]
     keys = []
     for r in rows:
         k = (r["track"], r["condition"])
@@ -310,19 +315,21 @@ def format_markdown(rows: list[dict], episodes: int) -> str:
             keys.append(k)
     for track_name, cond in keys:
         lines += [f"## {track_name}, {cond}", "",
-                  "| policy | MSE x | MSE y | MSE z | MSE total | final error | crash rate | thrust | torque |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "| policy | MSE x | MSE y | MSE z | MSE total | final error | crash rate | thrust | torque "
+                  "| abs(da) | torque flips |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
             if (r["track"], r["condition"]) != (track_name, cond):
                 continue
             if "error" in r:
-                lines.append(f"| {r['policy']} | error: {r['error']} | | | | | | | |")
+                lines.append(f"| {r['policy']} | error: {r['error']} | | | | | | | | | |")
                 continue
             lines.append(
                 f"| {r['policy']} | {_fmt(r['mse_x'])} | {_fmt(r['mse_y'])} | {_fmt(r['mse_z'])} | "
                 f"{_fmt(r['mse'])} +- {_fmt(r['mse_std'], '.2g')} | {_fmt(r['final_error'])} | "
                 f"{r['crash_rate']:.2f} | {_fmt(r['effort_thrust'])} | "
-                f"{_fmt(r['effort_torque'] * 1e3 if r.get('effort_torque') is not None else None)} |")
+                f"{_fmt(r['effort_torque'] * 1e3 if r.get('effort_torque') is not None else None)} | "
+                f"{_fmt(r.get('action_change'), '.2g')} | {_fmt(r.get('torque_flip_rate'), '.2f')} |")
         lines.append("")
     return "\n".join(lines)
 

@@ -100,8 +100,12 @@ def track(spec: str) -> tuple[str, str, dict, float]:
 class EpisodeMetrics:
     """Accumulates, per vehicle, the tracking metrics of one episode from step infos:
     position MSE per axis over ``t >= t_start``, final position error norm, crash flag
-    (terminated, not truncated) and control effort (time-mean collective thrust, N, and RMS body
-    torque, N m, from ``info["applied_wrench"]``)."""
+    (terminated, not truncated), control effort (time-mean collective thrust, N, and RMS body
+    torque, N m, from ``info["applied_wrench"]``) and smoothness: the mean step-to-step action
+    change ``mean_k |a_t,k - a_{t-1},k|`` (in the env's action units, per decision; from the
+    actions given to ``add_batch``) and the torque sign-flip rate (the fraction of consecutive
+    control periods on which the applied roll or pitch torque changes sign, averaged over the two
+    axes: about 1 in a bang-bang limit cycle, near 0 in smooth flight)."""
 
     def __init__(self, n: int, t_start: float = 0.0) -> None:
         self.n = n
@@ -114,6 +118,12 @@ class EpisodeMetrics:
         self.thrust = np.zeros(n)
         self.torque_sq = np.zeros(n)
         self.steps = np.zeros(n)
+        self.action_change = np.zeros(n)
+        self.action_steps = np.zeros(n)
+        self.prev_action: np.ndarray | None = None
+        self.flips = np.zeros(n)
+        self.flip_steps = np.zeros(n)
+        self.prev_torque: np.ndarray | None = None
 
     def add(self, i: int, info: dict, terminated: bool = False, truncated: bool = False) -> None:
         if self.done[i]:
@@ -134,10 +144,17 @@ class EpisodeMetrics:
             self.final[i] = float(np.linalg.norm(e))
             self.crashed[i] = bool(terminated)
 
-    def add_batch(self, info: dict, terminated, truncated, active=None) -> None:
+    def add_batch(self, info: dict, terminated, truncated, active=None, action=None) -> None:
         """Vector form of ``add``: ``info`` in Gymnasium's vector layout (arrays with a leading
-        N axis), ``active`` the rows still in their first episode (default: not done)."""
+        N axis), ``active`` the rows still in their first episode (default: not done),
+        ``action`` the (N, A) actions of this step (for the action-change metric)."""
         act = ~self.done if active is None else (np.asarray(active, dtype=bool) & ~self.done)
+        if action is not None:
+            a = np.asarray(action, dtype=np.float64).reshape(self.n, -1)
+            if self.prev_action is not None:
+                self.action_change[act] += np.mean(np.abs(a[act] - self.prev_action[act]), axis=1)
+                self.action_steps[act] += 1
+            self.prev_action = a.copy()
         e = np.asarray(info["position_error"], dtype=np.float64).reshape(self.n, 3)
         t = np.asarray(info.get("time", np.full(self.n, np.inf)), dtype=np.float64).reshape(self.n)
         sel = act & (t >= self.t_start - 1e-9)
@@ -149,6 +166,11 @@ class EpisodeMetrics:
             self.thrust[act] += w[act, 0]
             self.torque_sq[act] += np.sum(w[act, 1:] ** 2, axis=1)
             self.steps[act] += 1
+            if self.prev_torque is not None:
+                flipped = np.signbit(w[:, 1:3]) != np.signbit(self.prev_torque)
+                self.flips[act] += np.mean(flipped[act], axis=1)
+                self.flip_steps[act] += 1
+            self.prev_torque = w[:, 1:3].copy()
         term = np.asarray(terminated, dtype=bool) & act
         end = (term | np.asarray(truncated, dtype=bool)) & act
         self.final[end] = np.linalg.norm(e[end], axis=1)
@@ -165,4 +187,6 @@ class EpisodeMetrics:
                 "crashed": self.crashed.copy(),
                 "effort_thrust": self.thrust / steps,
                 "effort_torque": np.sqrt(self.torque_sq / steps),
+                "action_change": self.action_change / self.action_steps,
+                "torque_flip_rate": self.flips / self.flip_steps,
             }

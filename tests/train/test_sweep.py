@@ -78,6 +78,32 @@ def test_trial_config_is_the_training_run_with_the_keys_applied(tmp_path):
     assert scratch.residual is None and scratch.hyperparams["gamma"] == 0.995
 
 
+def test_a_grid_of_variants_pairs_keys_instead_of_crossing_them(tmp_path):
+    """The shipped learning sweep: two entries, each with its own residual setting, x 3 seeds."""
+    spec = load_spec(ROOT / "train" / "configs" / "sweeps" / "learning.yml")
+    variants = spec.grid["variant"]
+    assert len(variants) == 2 and spec.grid["seed"] == [0, 1, 2]
+    scratch, residual = (build_trial_config(spec.base, {"variant": v, "seed": 1}, tmp_path / str(i))
+                         for i, v in enumerate(variants))
+    # each picks its entry of train/configs/ppo.yml, as `python -m train --entry KEY` does
+    assert scratch.residual is None and scratch.env_kwargs["action_type"] == "ctbr"
+    assert scratch.env_kwargs["action_repeat"] == 4 and scratch.policy == "AsymmetricMlpPolicy"
+    assert residual.residual == "adaptive" and residual.residual_level == "command"
+    assert residual.residual_smoothing == 0.05 and "action_type" not in residual.env_kwargs
+    assert scratch.seed == residual.seed == 1 and scratch.max_wall_time == 1800
+    # names and labels show the variant's keys, not the mapping
+    key = trial_key({"variant": variants[1], "seed": 2})
+    assert key.startswith("entry=quad_env_RandomTrack-v0_residual-command,residual=adaptive,seed=2-")
+    assert config_label({"variant": variants[0], "seed": 0}) == "entry=quad_env/RandomTrack-v0:scratch-ctbr50"
+    # an entry without residual settings refuses a residual (and the reverse), as on the command line
+    with pytest.raises(ValueError, match="drop --residual"):
+        build_trial_config(spec.base, {"variant": {**variants[0], "residual": "adaptive"}}, tmp_path / "x")
+    for bad in ({"variant": [3]}, {"variant": [{}]}, {"variant": [{"variant": {"seed": 1}}]},
+                {"variant": [{"nonsense": 1}]}):
+        with pytest.raises(ValueError, match="variant|unknown training key"):
+            load_spec({"grid": bad})
+
+
 def test_trial_keys_are_stable_readable_and_distinct():
     a = trial_key({"seed": 0, "hp.learning_rate": 3e-4})
     assert a == trial_key({"hp.learning_rate": 3e-4, "seed": 0})

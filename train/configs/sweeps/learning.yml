@@ -1,7 +1,8 @@
 # Issue 14's learned models, 3 training seeds each, 30 minutes of wall clock per model:
 # `scratch-ctbr50` (from scratch: ctbr at 50 Hz, preview, action history, asymmetric critic) and
 # `residual-command` (a command-level residual on the adaptive controller), the entries of
-# train/configs/ppo.yml. 6 trials of 1 CPU: on a 2-core machine three rounds of 30 min.
+# train/configs/ppo.yml (their 3e7 steps took ~13 min at 38k steps/s each, two at once, so
+# the step budget is raised and the wall clock ends the runs). 6 trials of 1 CPU: on a 2-core machine three rounds of 30 min.
 #
 #   python -m train sweep --config train/configs/sweeps/learning.yml --out runs/sweeps/learning
 #   python -m train sweep --out runs/sweeps/learning --resume       # after an interruption
@@ -10,6 +11,7 @@ base:
   algo: ppo
   env_id: quad_env/RandomTrack-v0
   max_wall_time: 1800
+  timesteps: 100000000           # beyond reach: the 30-minute wall clock ends each run
 grid:
   variant:
     - {entry: "quad_env/RandomTrack-v0:scratch-ctbr50"}
