@@ -36,10 +36,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from quad_env import validate
 from quad_env.params import QuadrotorParams
 
 from policies import laws
@@ -67,15 +68,7 @@ def _gain_matrix(name: str, value) -> np.ndarray:
         a = np.diag(a)
     if a.shape != (3, 3):
         raise ValueError(f"{name} must be a scalar, 3 values or a 3x3 matrix, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a!r}")
-    scale = np.abs(a).max()
-    if scale == 0 or not np.allclose(a, a.T, rtol=0, atol=1e-12 * scale):
-        raise ValueError(f"{name} must be symmetric positive definite, got {a!r}")
-    a = 0.5 * (a + a.T)
-    if np.linalg.eigvalsh(a)[0] <= 0:
-        raise ValueError(f"{name} must be positive definite, eigenvalues {np.linalg.eigvalsh(a)}")
-    return _frozen(a)
+    return _frozen(validate.spd(name, a, symmetry_tolerance=1e-12)[0])
 
 
 def _nonneg(name: str, v) -> float:

@@ -35,6 +35,7 @@ import numba as nb
 import numpy as np
 
 from quad_env import threads as _threads
+from quad_env import validate
 from quad_env.params import QuadrotorParams
 
 from quad_env.records import OBS_LAYOUT
@@ -360,13 +361,7 @@ class GeometricPolicy:
         Raises:
             ValueError: wrong observation width or state shape, non-finite observation or state.
         """
-        obs = np.asarray(observation)
-        single = obs.ndim == 1
-        if single:
-            obs = obs[None]
-        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-            raise ValueError(f"observation must have shape (N, {self.obs_dim}) or "
-                             f"({self.obs_dim},), got {np.shape(observation)}")
+        obs, single = validate.batch("observation", observation, self.obs_dim)
         if obs.dtype != np.float64 and obs.dtype != np.float32:
             obs = obs.astype(np.float64)
         obs = np.ascontiguousarray(obs)

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quad_env import validate
+
 __all__ = ["FORMAT", "ACTIVATIONS", "MLPPolicy", "sha256_file"]
 
 #: ``policy_network["format"]`` of the files this module reads.
@@ -198,13 +200,7 @@ class MLPPolicy:
         return h
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        x = np.asarray(observation, dtype=np.float32)
-        single = x.ndim == 1
-        if single:
-            x = x[None]
-        if x.ndim != 2 or x.shape[1] != self.obs_dim:
-            raise ValueError(f"observation of shape {np.shape(observation)}, the network takes "
-                             f"({self.obs_dim},) or (n, {self.obs_dim})")
+        x, single = validate.batch("observation", observation, self.obs_dim, np.float32)
         h = self._latent(x)
         mu = h @ self.mean[0].T + self.mean[1]
         if self.kind == "gaussian":

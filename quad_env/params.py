@@ -13,10 +13,20 @@ import numpy as np
 
 from quad_env import validate
 
-__all__ = ["QuadrotorParams", "quad_x_geometry", "AERO_FIELDS", "CRAZYFLIE_AERO", "MAMBO_AERO"]
+__all__ = ["QuadrotorParams", "quad_x_geometry", "AERO_FIELDS", "MAMBO", "CRAZYFLIE", "CRAZYFLIE_AERO",
+           "MAMBO_AERO"]
 
 #: The aerodynamic coefficients (RotorPy's names; ``docs/AERODYNAMICS.md``), all 0 by default.
 AERO_FIELDS = ("c_Dx", "c_Dy", "c_Dz", "k_d", "k_z", "k_h", "k_flap")
+
+#: Parrot Mambo, the paper's airframe (MathWorks' Quadcopter Project; eqs. sheet s. 8).
+MAMBO = dict(name="mambo", mass=0.063, inertia=np.diag([5.82857e-5, 7.16914e-5, 1.0e-4]), gravity=9.8,
+             arm_length=0.0624, k_f=4.72e-8, k_tau=1.14e-10, rotor_speed_min=372.0,
+             rotor_speed_max=2631.0, motor_time_constant=0.0, rotor_radius=0.033)
+#: Bitcraze Crazyflie 2.x (Förster 2015 system identification; 21.7k rpm maximum).
+CRAZYFLIE = dict(name="crazyflie", mass=0.027, inertia=np.diag([1.4e-5, 1.4e-5, 2.17e-5]), gravity=9.81,
+                 arm_length=0.046, k_f=2.88e-8, k_tau=7.24e-10, rotor_speed_min=400.0,
+                 rotor_speed_max=2272.0, motor_time_constant=0.03, rotor_radius=0.0231)
 
 #: RotorPy's Crazyflie 2.x set (spencerfolk/rotorpy, ``rotorpy/vehicles/crazyflie_params.py``,
 #: v3.0.0: ``k_d = 10.2506e-07``, ``k_z = 7.553e-07``, ``k_h = k_flap = 0``; its parasitic drag
@@ -188,49 +198,21 @@ class QuadrotorParams:
     # ----------------------------------------------------------------------------------------
     @classmethod
     def mambo(cls, aero: bool = False, **overrides) -> "QuadrotorParams":
-        """Parrot Mambo, the paper's airframe (MathWorks' Quadcopter Project; eqs. sheet s. 8).
-        ``aero=True`` adds the estimated coefficients ``MAMBO_AERO``."""
-        return cls._preset(aero, MAMBO_AERO, overrides,
-            name="mambo",
-            mass=0.063,
-            inertia=np.diag([5.82857e-5, 7.16914e-5, 1.0e-4]),
-            gravity=9.8,
-            arm_length=0.0624,
-            k_f=4.72e-8,
-            k_tau=1.14e-10,
-            rotor_speed_min=372.0,
-            rotor_speed_max=2631.0,
-            motor_time_constant=0.0,
-            rotor_radius=0.033,
-        )
+        """Parrot Mambo, the paper's airframe (``MAMBO``). ``aero=True`` adds the estimated
+        coefficients ``MAMBO_AERO``."""
+        return cls._preset(MAMBO, aero, MAMBO_AERO, overrides)
 
     @classmethod
     def crazyflie(cls, aero: bool = False, **overrides) -> "QuadrotorParams":
-        """Bitcraze Crazyflie 2.x (Förster 2015 system identification; 21.7k rpm maximum).
-        ``aero=True`` adds RotorPy's published coefficients ``CRAZYFLIE_AERO``."""
-        return cls._preset(aero, CRAZYFLIE_AERO, overrides,
-            name="crazyflie",
-            mass=0.027,
-            inertia=np.diag([1.4e-5, 1.4e-5, 2.17e-5]),
-            gravity=9.81,
-            arm_length=0.046,
-            k_f=2.88e-8,
-            k_tau=7.24e-10,
-            rotor_speed_min=400.0,
-            rotor_speed_max=2272.0,
-            motor_time_constant=0.03,
-            rotor_radius=0.0231,
-        )
+        """Bitcraze Crazyflie 2.x (``CRAZYFLIE``). ``aero=True`` adds RotorPy's published
+        coefficients ``CRAZYFLIE_AERO``."""
+        return cls._preset(CRAZYFLIE, aero, CRAZYFLIE_AERO, overrides)
 
     @classmethod
-    def _preset(cls, aero: bool, aero_values: dict, overrides: dict,
-                **values) -> "QuadrotorParams":
+    def _preset(cls, values: dict, aero: bool, aero_values: dict, overrides: dict) -> "QuadrotorParams":
         """An airframe from its ``values``, its aerodynamic set when ``aero``, then
         ``overrides``."""
-        if aero:
-            values.update(aero_values)
-        values.update(overrides)
-        return cls(**values)
+        return cls(**{**values, **(aero_values if aero else {}), **overrides})
 
     def replace(self, **changes) -> "QuadrotorParams":
         """A copy with some fields changed (validated again)."""
@@ -349,18 +331,7 @@ def validate_inertia(inertia, name: str = "inertia") -> np.ndarray:
     """Return ``inertia`` as a float64 (3, 3) array, or raise ``ValueError`` naming ``name``
     unless it is finite, symmetric, positive definite and satisfies the triangle inequality of
     principal moments (a rigid body's ``J_i + J_j >= J_k``)."""
-    J = np.asarray(inertia, dtype=np.float64)
-    if J.shape != (3, 3):
-        raise ValueError(f"{name} must be a 3x3 matrix, got shape {J.shape}")
-    if not np.all(np.isfinite(J)):
-        raise ValueError(f"{name} must be finite, got {J!r}")
-    scale = np.abs(J).max()
-    if scale == 0 or not np.allclose(J, J.T, rtol=0.0, atol=1e-9 * scale):
-        raise ValueError(f"{name} must be symmetric, got {J!r}")
-    J = 0.5 * (J + J.T)
-    eig = np.linalg.eigvalsh(J)
-    if eig[0] <= 0:
-        raise ValueError(f"{name} must be positive definite, eigenvalues {eig}")
+    J, eig = validate.spd(name, inertia)
     if eig[0] + eig[1] < eig[2] * (1.0 - 1e-9):
         raise ValueError(
             f"{name} is not a rigid body's inertia: principal moments {eig} violate J1 + J2 >= J3"

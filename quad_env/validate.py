@@ -10,6 +10,8 @@ project.
 ``count``    an integer ``>= lo`` (``num_vehicles`` and the like)
 ``counters`` non-negative integers as a uint64 ``(n,)`` array (a scalar is broadcast)
 ``mask``     a bool ``(n,)`` array (all True for None)
+``batch``    an (N, width) or (width,) array as 2-D, and whether it was 1-D
+``spd``      a finite, symmetric, positive definite 3x3 matrix (symmetrized) and its eigenvalues
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import math
 
 import numpy as np
 
-__all__ = ["number", "array", "vector", "interval", "shaped", "count", "counters", "mask"]
+__all__ = ["number", "array", "vector", "interval", "shaped", "count", "counters", "mask", "batch", "spd"]
 
 _NUMBER_TYPES = (int, float, np.integer, np.floating)
 
@@ -129,3 +131,34 @@ def mask(value, n: int, name: str = "mask") -> np.ndarray:
     if m.dtype != np.bool_ or m.shape != (n,):
         raise ValueError(f"{name} must be a bool array of shape ({n},), got {m.dtype} {m.shape}")
     return m
+
+
+def spd(name: str, value, *, symmetry_tolerance: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """``value`` as a float64 (3, 3) matrix made exactly symmetric, and its eigenvalues (ascending);
+    ``ValueError`` naming ``name`` unless it is finite, symmetric (to ``symmetry_tolerance`` of its
+    largest entry) and positive definite."""
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape != (3, 3):
+        raise ValueError(f"{name} must be a 3x3 matrix, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a!r}")
+    scale = np.abs(a).max()
+    if scale == 0 or not np.allclose(a, a.T, rtol=0.0, atol=symmetry_tolerance * scale):
+        raise ValueError(f"{name} must be symmetric positive definite, got {a!r}")
+    a = 0.5 * (a + a.T)
+    eig = np.linalg.eigvalsh(a)
+    if eig[0] <= 0:
+        raise ValueError(f"{name} must be positive definite, eigenvalues {eig}")
+    return a, eig
+
+
+def batch(name: str, value, width: int, dtype=None) -> tuple[np.ndarray, bool]:
+    """``value`` as an (N, width) array (a (width,) one as N = 1) and whether it was 1-D;
+    ``ValueError`` naming ``name`` for any other shape. Values are not checked."""
+    a = np.asarray(value, dtype=dtype)
+    single = a.ndim == 1
+    if single:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != width:
+        raise ValueError(f"{name} must have shape (N, {width}) or ({width},), got {np.shape(value)}")
+    return a, single
