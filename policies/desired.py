@@ -17,10 +17,9 @@ import math
 
 import numba as nb
 
-from quad_env.so3 import log_into
-
-from policies.linalg import JIT, cross, cross_rates, dot, mv, norm, unit_derivs
-from policies.records import (GAIN_ANALYTIC, GAIN_PV, GAIN_PX, GAIN_TAU_W, GAIN_TAU_WD,
+from policies.linalg import JIT, cross, cross_rates, dot, norm, relative_log, unit_derivs
+from policies.position import error_feedback
+from policies.records import (GAIN_ANALYTIC, GAIN_TAU_W, GAIN_TAU_WD,
                               GAIN_WDD_CAP, IN_JERK, IN_PERR, IN_RATT, IN_SNAP, IN_VERR,
                               IN_WATT, IN_WDATT, IN_YAW, M_RD, M_RDPREV, V_ACMD, V_WD, V_WDD,
                               V_WDDF, V_WDF, allocate_matrices, allocate_vectors)
@@ -28,6 +27,17 @@ from policies.records import (GAIN_ANALYTIC, GAIN_PV, GAIN_PX, GAIN_TAU_W, GAIN_
 __all__ = ["desired_attitude", "analytic_rates", "desired_rates", "attitude_reference"]
 
 _DA_YC, _DA_Q, _DA_X, _DA_Y = allocate_vectors("desired_attitude", "y_c", "q", "x", "y")
+
+
+@nb.njit(inline="always", **JIT)
+def _body_axis_off(R, k, z, x):
+    """``x`` = body axis ``k`` (column of ``R``) projected onto the plane normal to ``z``; its norm."""
+    for i in range(3):
+        x[i] = R[i, k]
+    p = dot(x, z)
+    for i in range(3):
+        x[i] -= p * z[i]
+    return norm(x)
 
 
 @nb.njit(**JIT)
@@ -49,19 +59,9 @@ def desired_attitude(z, psi, R, thresh, Rd, V):
     if n < 1e-9:
         sgn = 0.0
         # current body x axis projected onto the plane normal to z
-        for i in range(3):
-            x[i] = R[i, 0]
-        p = dot(x, z)
-        for i in range(3):
-            x[i] -= p * z[i]
-        m = norm(x)
+        m = _body_axis_off(R, 0, z, x)
         if m < 1e-9:  # body x along z as well: use body y
-            for i in range(3):
-                x[i] = R[i, 1]
-            p = dot(x, z)
-            for i in range(3):
-                x[i] -= p * z[i]
-            m = norm(x)
+            _body_axis_off(R, 1, z, x)
             cross(x, z, x)  # y x z = x direction
             m = norm(x)
         for i in range(3):
@@ -103,19 +103,12 @@ def analytic_rates(inp, g, a, sgn, Rd, wd, wdd, V):
     t1 = V[_T1]
     t2 = V[_T2]
     # error dynamics of the ideal loop: x_dot = y, y_dot = -PX x - PV y
-    mv(g, GAIN_PX, pe, t1)
-    mv(g, GAIN_PV, ye, t2)
+    error_feedback(g, pe, ye, yd, t1, t2)
+    error_feedback(g, ye, yd, ydd, t1, t2)
+    error_feedback(g, yd, ydd, add, t1, t2)
     for i in range(3):
-        yd[i] = -t1[i] - t2[i]
-    mv(g, GAIN_PX, ye, t1)
-    mv(g, GAIN_PV, yd, t2)
-    for i in range(3):
-        ydd[i] = -t1[i] - t2[i]
-        ad[i] = -t1[i] - t2[i] + inp[IN_JERK + i]
-    mv(g, GAIN_PX, yd, t1)
-    mv(g, GAIN_PV, ydd, t2)
-    for i in range(3):
-        add[i] = -t1[i] - t2[i] + inp[IN_SNAP + i]
+        ad[i] = ydd[i] + inp[IN_JERK + i]
+        add[i] += inp[IN_SNAP + i]
     # z = -a/|a|
     v = V[_V]
     vd = V[_VD]
@@ -209,12 +202,8 @@ def desired_rates(inp, g, dt, sgn, a_norm, initialized, V, M):
             wddf[i] = wdd[i]
     elif initialized:
         Rdp = M[M_RDPREV]
-        dR = M[_DR]
-        for i in range(3):
-            for j in range(3):
-                dR[i, j] = Rdp[0, i] * Rd[0, j] + Rdp[1, i] * Rd[1, j] + Rdp[2, i] * Rd[2, j]
         raw = V[_RAW]
-        log_into(dR, raw)
+        relative_log(Rdp, Rd, M[_DR], raw)
         tw = g[GAIN_TAU_W]
         twd = g[GAIN_TAU_WD]
         aw = dt / (tw + dt)

@@ -11,7 +11,9 @@ import math
 
 import numba as nb
 
-__all__ = ["JIT", "mv", "load33", "mvm", "mtvm", "cross", "cross_rates", "dot", "norm",
+from quad_env.so3 import log_into
+
+__all__ = ["JIT", "mv", "load33", "mvm", "mtm", "relative_log", "mtvm", "cross", "cross_rates", "dot", "norm",
            "unit_derivs"]
 
 #: the numba options of every controller kernel
@@ -37,6 +39,21 @@ def load33(src, off, out):
 def mvm(M, x, out):
     for i in range(3):
         out[i] = M[i, 0] * x[0] + M[i, 1] * x[1] + M[i, 2] * x[2]
+
+
+@nb.njit(inline="always", **JIT)
+def mtm(A, B, out):
+    """``out = A^T B`` (3x3; ``out`` must not be ``A`` or ``B``)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[0, i] * B[0, j] + A[1, i] * B[1, j] + A[2, i] * B[2, j]
+
+
+@nb.njit(inline="always", **JIT)
+def relative_log(A, B, rel, r):
+    """``rel = A^T B`` (the rotation from ``A`` to ``B``) and ``r = log(rel)`` (rad)."""
+    mtm(A, B, rel)
+    log_into(rel, r)
 
 
 @nb.njit(inline="always", **JIT)

@@ -94,6 +94,16 @@ _PX_PERR, _PV_VERR, _A_BOUNDED = allocate_vectors("position_loop", "px_p_err", "
 
 
 @nb.njit(inline="always", **JIT)
+def error_feedback(g, x, y, out, t1, t2):
+    """``out = -P_X x - P_V y``: the position loop's feedback on the errors ``x`` (position)
+    and ``y`` (velocity), or on their derivatives (``t1``, ``t2``: 3-vector scratch)."""
+    mv(g, GAIN_PX, x, t1)
+    mv(g, GAIN_PV, y, t2)
+    for i in range(3):
+        out[i] = -t1[i] - t2[i]
+
+
+@nb.njit(inline="always", **JIT)
 def position_loop(inp, g, m_hat, dt, V, M):
     """Commanded acceleration ``V[V_ACMD]`` (bounded when saturation-aware; ``V[V_AC]`` keeps
     the unbounded ``a_c``), thrust axis ``V[V_Z]`` and collective thrust.
@@ -107,12 +117,9 @@ def position_loop(inp, g, m_hat, dt, V, M):
     pe = inp[IN_PERR:IN_PERR + 3]
     ye = inp[IN_VERR:IN_VERR + 3]
     a = V[V_ACMD]
-    t1 = V[_PX_PERR]
-    t2 = V[_PV_VERR]
-    mv(g, GAIN_PX, pe, t1)
-    mv(g, GAIN_PV, ye, t2)
+    error_feedback(g, pe, ye, a, V[_PX_PERR], V[_PV_VERR])
     for i in range(3):
-        a[i] = -t1[i] - t2[i] + inp[IN_ACC + i]
+        a[i] += inp[IN_ACC + i]
     a[2] -= g[GAIN_GRAV]
     bounded = False
     if sat_on:

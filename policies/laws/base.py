@@ -18,13 +18,12 @@ from dataclasses import dataclass
 
 import numba as nb
 
-from quad_env.so3 import log_into
+from policies.linalg import JIT, cross, mv, mvm, relative_log
+from policies.records import (GAIN_KW, M_JHAT, M_R, M_RD, M_RE, V_FF, V_JW, V_RERR, V_TAU, V_W,
+                              V_WD, V_WDB, V_WDD, V_WDDB, V_WERR, V_WXJW, V_WXWDB,
+                              allocate_vectors)
 
-from policies.linalg import JIT, cross, mvm
-from policies.records import (M_JHAT, M_R, M_RD, M_RE, V_FF, V_JW, V_RERR, V_W, V_WD, V_WDB,
-                              V_WDD, V_WDDB, V_WERR, V_WXJW, V_WXWDB, allocate_vectors)
-
-__all__ = ["Law", "attitude_errors"]
+__all__ = ["Law", "attitude_errors", "rate_terms"]
 
 
 @dataclass(frozen=True)
@@ -70,11 +69,8 @@ def attitude_errors(V, M):
     R = M[M_R]
     Rd = M[M_RD]
     Re = M[M_RE]
-    for i in range(3):
-        for j in range(3):
-            Re[i, j] = R[0, i] * Rd[0, j] + R[1, i] * Rd[1, j] + R[2, i] * Rd[2, j]
     r = V[V_RERR]
-    log_into(Re, r)
+    relative_log(R, Rd, Re, r)
     wdb = V[V_WDB]
     wddb = V[V_WDDB]
     mvm(Re, V[V_WD], wdb)
@@ -93,3 +89,12 @@ def attitude_errors(V, M):
     Jw = V[V_JW]
     mvm(J_hat, w, Jw)
     cross(w, Jw, V[V_WXJW])
+
+
+@nb.njit(inline="always", **JIT)
+def rate_terms(g, V, scratch):
+    """``K_w w_err`` into ``V[scratch]``; returns it with the rows every torque law sums
+    (feed-forward, gyroscopic, both from ``attitude_errors``) and the torque row to write."""
+    kw_werr = V[scratch]
+    mv(g, GAIN_KW, V[V_WERR], kw_werr)
+    return kw_werr, V[V_FF], V[V_WXJW], V[V_TAU]

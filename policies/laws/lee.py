@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import numba as nb
 
-from policies.laws.base import Law
+from policies.laws.base import Law, rate_terms
 from policies.linalg import JIT, mv
-from policies.records import (GAIN_KR, GAIN_KW, M_RE, V_FF, V_TAU, V_WERR, V_WXJW,
-                              allocate_vectors)
+from policies.records import GAIN_KR, M_RE, allocate_vectors
 
 CODE = 1
 
@@ -34,11 +33,7 @@ def torque(g, eR, V):
     """``V[V_TAU] = -k_R e_R - k_W e_W`` + feed-forward + gyroscopic, ``e_W = -w_err``."""
     kr_er = V[_KR_ER]
     mv(g, GAIN_KR, eR, kr_er)
-    kw_werr = V[_KW_WERR]
-    mv(g, GAIN_KW, V[V_WERR], kw_werr)
-    ff = V[V_FF]
-    wxJw = V[V_WXJW]
-    tau = V[V_TAU]
+    kw_werr, ff, wxJw, tau = rate_terms(g, V, _KW_WERR)
     for i in range(3):
         tau[i] = -kr_er[i] + kw_werr[i] + ff[i] + wxJw[i]
 

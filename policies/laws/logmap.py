@@ -11,10 +11,9 @@ import numba as nb
 
 from quad_env.so3 import jacobian_into
 
-from policies.laws.base import Law
+from policies.laws.base import Law, rate_terms
 from policies.linalg import JIT, mtvm, mv
-from policies.records import (GAIN_KR, GAIN_KW, V_FF, V_RERR, V_TAU, V_WERR, V_WXJW,
-                              allocate_matrices, allocate_vectors)
+from policies.records import GAIN_KR, V_RERR, allocate_matrices, allocate_vectors
 
 CODE = 3
 
@@ -32,11 +31,7 @@ def torque(g, V, M):
     mv(g, GAIN_KR, r, kr_r)
     fb = V[_FEEDBACK]
     mtvm(Jli, kr_r, fb)
-    kw_werr = V[_KW_WERR]
-    mv(g, GAIN_KW, V[V_WERR], kw_werr)
-    ff = V[V_FF]
-    wxJw = V[V_WXJW]
-    tau = V[V_TAU]
+    kw_werr, ff, wxJw, tau = rate_terms(g, V, _KW_WERR)
     for i in range(3):
         tau[i] = ff[i] + wxJw[i] + fb[i] + kw_werr[i]
 

@@ -34,6 +34,19 @@ IMU_K_ACCEL_WALK = 6
 IMU_K_GYRO_WALK = 9
 
 
+@nb.njit(inline="always", **_JIT)
+def _axis(x, bias, walk, std, limit, seed, episode, step, stream):
+    """One axis: ``clip(x + bias + walk + std n, -limit, limit)``, ``n`` drawn only when std > 0."""
+    y = x + bias + walk
+    if std > 0.0:
+        y += std * rng.normal(seed, episode, step, stream)
+    if y > limit:
+        y = limit
+    elif y < -limit:
+        y = -limit
+    return y
+
+
 @nb.njit(**_JIT)
 def imu_measure_into(
     specific_force, body_rates, prm, walk, seed, episode, step, accel_out, gyro_out
@@ -57,25 +70,10 @@ def imu_measure_into(
     ra = prm[IMU_ACCEL_RANGE]
     rg = prm[IMU_GYRO_RANGE]
     for j in range(3):
-        a = specific_force[j] + prm[IMU_ACCEL_BIAS + j] + walk[j]
-        s = prm[IMU_ACCEL_STD + j]
-        if s > 0.0:
-            a += s * rng.normal(seed, episode, step, STREAM_IMU + IMU_K_ACCEL_NOISE + j)
-        if a > ra:
-            a = ra
-        elif a < -ra:
-            a = -ra
-        accel_out[j] = a
-
-        w = body_rates[j] + prm[IMU_GYRO_BIAS + j] + walk[3 + j]
-        s = prm[IMU_GYRO_STD + j]
-        if s > 0.0:
-            w += s * rng.normal(seed, episode, step, STREAM_IMU + IMU_K_GYRO_NOISE + j)
-        if w > rg:
-            w = rg
-        elif w < -rg:
-            w = -rg
-        gyro_out[j] = w
+        accel_out[j] = _axis(specific_force[j], prm[IMU_ACCEL_BIAS + j], walk[j], prm[IMU_ACCEL_STD + j],
+                             ra, seed, episode, step, STREAM_IMU + IMU_K_ACCEL_NOISE + j)
+        gyro_out[j] = _axis(body_rates[j], prm[IMU_GYRO_BIAS + j], walk[3 + j], prm[IMU_GYRO_STD + j],
+                            rg, seed, episode, step, STREAM_IMU + IMU_K_GYRO_NOISE + j)
     for j in range(3):
         s = prm[IMU_ACCEL_WALK + j]
         if s > 0.0:
