@@ -1,4 +1,4 @@
-"""Command line: ``python -m evaluate {paper,bench,compare} ...``."""
+"""Command line: ``python -m evaluate {paper,bench,compare,learning} ...``."""
 
 from __future__ import annotations
 
@@ -25,7 +25,15 @@ def main(argv: list[str] | None = None) -> int:
         sub.add_parser("compare", help="controllers against learned and residual policies")
     )
 
+    from evaluate import learning as _learning
+
+    _learning.add_arguments(
+        sub.add_parser("learning", help="learned policies against their base over training seeds (issue 14)")
+    )
+
     args = parser.parse_args(argv)
+    if args.command == "learning":
+        return _learning.main(args)
     if args.command == "paper":
         return _paper.main_from_args(args)
     if args.command == "compare":
