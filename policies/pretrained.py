@@ -233,7 +233,8 @@ def _compose(meta: dict, model, env, normalize, name: str = "model"):
                               gate=meta.get("residual_gate"),
                               level=meta.get("residual_level") or "action",
                               smoothing=float(meta.get("residual_smoothing") or 0.0),
-                              ctrl_dt=_env_attr(env, "ctrl_dt"))
+                              ctrl_dt=_env_attr(env, "ctrl_dt"),
+                              obs_layout=_env_attr(env, "obs_layout"))
         pol.obs_index = index
         return pol
     return LearnedPolicy(model, normalize, obs_dim=meta.get("env_obs_dim"), obs_index=index)

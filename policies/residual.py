@@ -16,7 +16,13 @@ controller exactly.
 
     g = min(1, |p - p_ref| / r_p + |v - p_ref_dot| / r_v)
 
-from the observation's ``position_error`` and ``velocity_error`` entries (by name).
+from the observation's ``position_error`` and ``velocity_error`` entries (by name). With
+``gate = (r_p, r_v, 1)`` the previewed errors count too (the env's ``preview_position`` and
+``preview_velocity`` entries, ``obs_options={"preview_steps": K}``):
+``g = min(1, max_j (|e_p(t + j dt)| / r_p + |e_v(t + j dt)| / r_v))`` over j = 0..K, so the gate
+opens as soon as the reference is about to leave the vehicle (a velocity step ahead), and a
+residual can act before it (as a feed-forward on the preview); it still vanishes on a
+reference that the vehicle holds.
 The gated residual fades out as the vehicle nears its reference (it vanishes on it), so the
 learner reshapes large transients only (a start with a velocity step, a parameter jump) and no
 learned bias can offset the steady state. Without a gate a learned residual
@@ -91,16 +97,27 @@ COMMAND_COLUMNS = np.r_[np.arange(_OBS_DIM)[_OBS_LAYOUT["ref_acceleration"]],
 
 
 def _gate_radii(gate) -> np.ndarray | None:
+    """``(r_p, r_v, preview)`` as floats (``preview`` 0 or 1; 0 when only two are given)."""
     if gate is None:
         return None
     try:
         g = np.asarray(gate, dtype=np.float64)
     except (TypeError, ValueError):
         g = np.full(1, np.nan)
-    if g.shape != (2,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
-        raise ValueError(f"gate must be None or (position radius m, velocity radius m/s), both "
-                         f"> 0, got {gate!r}")
-    return g
+    if (g.shape not in ((2,), (3,)) or not np.all(np.isfinite(g)) or np.any(g[:2] <= 0)
+            or (g.shape == (3,) and g[2] not in (0.0, 1.0))):
+        raise ValueError(f"gate must be None, (position radius m, velocity radius m/s) with both "
+                         f"> 0, or those and a preview flag 0 or 1, got {gate!r}")
+    return np.append(g, 0.0) if g.shape == (2,) else g
+
+
+def _preview_columns(obs_layout) -> tuple[np.ndarray, np.ndarray]:
+    """The observation columns of the previewed position and velocity errors, (K, 3) each."""
+    if not obs_layout or "preview_position" not in obs_layout or "preview_velocity" not in obs_layout:
+        raise ValueError("a preview gate (gate[2] = 1) needs an env with the reference preview "
+                         "(obs_options={'preview_steps': K}) and its obs_layout")
+    pp, pv = obs_layout["preview_position"], obs_layout["preview_velocity"]
+    return np.arange(pp.start, pp.stop).reshape(-1, 3), np.arange(pv.start, pv.stop).reshape(-1, 3)
 
 
 def make_base(base: Any, env: Any) -> Any:
@@ -168,6 +185,14 @@ def _nominal(env: Any):
     return None
 
 
+def _obs_layout(env: Any) -> dict | None:
+    for e in (env, getattr(env, "unwrapped", None)):
+        layout = getattr(e, "obs_layout", None) if e is not None else None
+        if layout:
+            return dict(layout)
+    return None
+
+
 def _ctrl_dt(env: Any) -> float | None:
     for e in (env, getattr(env, "unwrapped", None)):
         dt = getattr(e, "ctrl_dt", None) if e is not None else None
@@ -181,7 +206,7 @@ class _Residual:
 
     def _setup(self, base: Any, scale, act_dim: int, include_estimates: bool, nominal,
                gate=None, level: str = "action", smoothing: float = 0.0,
-               ctrl_dt: float | None = None) -> None:
+               ctrl_dt: float | None = None, obs_layout=None) -> None:
         sm = float(smoothing) if isinstance(smoothing, (int, float, np.floating)) else np.nan
         if not (np.isfinite(sm) and sm >= 0.0):
             raise ValueError(f"smoothing must be a time constant >= 0 (s), got {smoothing!r}")
@@ -202,6 +227,8 @@ class _Residual:
         self.base = base
         self.scale = _scale_vector(scale, act_dim)
         self.gate = _gate_radii(gate)
+        self._preview = (_preview_columns(obs_layout)
+                         if self.gate is not None and self.gate[2] == 1.0 else None)
         self._gate_now: np.ndarray | None = None
         self.act_dim = act_dim
         self.include_estimates = bool(include_estimates)
@@ -303,6 +330,11 @@ class _Residual:
                              "error, velocity error first)")
         g = (np.linalg.norm(o[:, p_err], axis=1) / self.gate[0]
              + np.linalg.norm(o[:, v_err], axis=1) / self.gate[1])
+        if self._preview is not None:
+            pp, pv = self._preview
+            ahead = (np.linalg.norm(o[:, pp], axis=2) / self.gate[0]
+                     + np.linalg.norm(o[:, pv], axis=2) / self.gate[1])
+            g = np.maximum(g, ahead.max(axis=1))
         return np.minimum(1.0, g)[:, None]
 
     #: env observation columns the network reads (the layout it was trained on), None: all
@@ -347,8 +379,8 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
         base: registry name (``"adaptive"``, ``"lee"``, ...) or a predict-protocol policy.
         scale: residual scale, a number or one per action component.
         include_estimates: append the base controller's mass/inertia estimate features.
-        gate: None, or ``(r_p, r_v)`` (m, m/s): fade the residual out near the reference (see
-            the module docstring).
+        gate: None, ``(r_p, r_v)`` (m, m/s) or ``(r_p, r_v, 1)`` (the previewed errors count
+            too): fade the residual out near the reference (see the module docstring).
         level: ``"action"`` (default) or ``"command"`` (see the module docstring).
         smoothing: low-pass time constant of the command-level residual (s), 0: none.
     """
@@ -362,7 +394,7 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
         gym.Wrapper.__init__(self, env)
         space = _action_box(env.action_space)
         self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env),
-                    gate, level, smoothing, _ctrl_dt(env))
+                    gate, level, smoothing, _ctrl_dt(env), _obs_layout(env))
         self.observation_space = residual_observation_space(env.observation_space, self.act_dim,
                                                             self.include_estimates, self.level)
         self.action_space = gym.spaces.Box(-1.0, 1.0, space.shape, dtype=np.float32)
@@ -423,7 +455,7 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
         gym.vector.VectorWrapper.__init__(self, env)
         space = _action_box(env.single_action_space)
         self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env),
-                    gate, level, smoothing, _ctrl_dt(env))
+                    gate, level, smoothing, _ctrl_dt(env), _obs_layout(env))
         self.single_observation_space = residual_observation_space(
             env.single_observation_space, self.act_dim, self.include_estimates, self.level)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space,
@@ -513,18 +545,19 @@ class ResidualPolicy(_Residual):
         include_estimates: as in training.
         nominal: the env's ``nominal_params`` (needed with ``include_estimates``).
         normalize: ``obs -> normalized obs`` applied before ``model`` (or None).
-        gate: the training run's gate (None or ``(r_p, r_v)``).
+        gate: the training run's gate (None, ``(r_p, r_v)`` or ``(r_p, r_v, preview)``).
         level: the training run's residual level (``"action"`` or ``"command"``).
         smoothing, ctrl_dt: the training run's residual low-pass time constant (s) and the
             env's control period (s), command level only.
+        obs_layout: the env's observation layout (``env.obs_layout``; a preview gate needs it).
     """
 
     def __init__(self, base: Any, model: Any, scale=DEFAULT_SCALE, include_estimates: bool = False,
                  nominal=None, normalize: Callable[[np.ndarray], np.ndarray] | None = None,
                  act_dim: int = 4, gate=None, level: str = "action", smoothing: float = 0.0,
-                 ctrl_dt: float | None = None) -> None:
+                 ctrl_dt: float | None = None, obs_layout=None) -> None:
         self._setup(base, scale, act_dim, include_estimates, nominal, gate, level, smoothing,
-                    ctrl_dt)
+                    ctrl_dt, obs_layout)
         self.model = model
         self.normalize = normalize
 

@@ -176,7 +176,8 @@ def test_gate_fades_the_residual_out_near_the_reference_toy():
     np.testing.assert_array_equal(info["applied_action"], info["base_action"])
 
 
-@pytest.mark.parametrize("gate", [(0.0, 1.0), (1.0, -2.0), (1.0,), (np.nan, 1.0), "wide"])
+@pytest.mark.parametrize("gate", [(0.0, 1.0), (1.0, -2.0), (1.0,), (np.nan, 1.0), "wide", (1.0, 1.0, 0.5),
+                                  (1.0, 1.0, 1.0, 1.0)])
 def test_bad_gate_is_rejected(gate):
     with pytest.raises(ValueError, match="gate"):
         ResidualEnv(ToyEnv(), base=ToyPID(), gate=gate)
@@ -189,6 +190,40 @@ def _policies_make():
     if not hasattr(policies, "make"):
         pytest.skip("policies.make (controllers) not available")
     return policies.make
+
+
+def test_preview_gate_opens_before_the_reference_leaves():
+    """The figure-8 holds its start point until 10 s, then leaves with a 5.6 m/s step. The plain
+    gate stays closed until the step; the preview gate (5 points 0.1 s apart) opens once the
+    step is inside the preview, 0.5 s earlier. A zero residual is the base either way."""
+    import quad_env  # noqa: F401
+
+    def wrapped(gate):
+        venv = gym.make_vec("quad_env/Figure8-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                            obs_options={"preview_steps": 5, "preview_dt": 0.1}, max_episode_steps=2020)
+        return ResidualVectorEnv(venv, "adaptive", scale=[3.0, 3.0, 3.0, 1.0], gate=gate, level="command",
+                                 smoothing=0.05)
+
+    plain, ahead = wrapped((0.5, 1.0)), wrapped((0.5, 1.0, 1))
+    plain.reset(seed=0)
+    ahead.reset(seed=0)
+    g_plain, g_ahead = [], []
+    for _ in range(2010):
+        o1, *_ = plain.step(np.zeros((1, 4), np.float32))
+        o2, *_ = ahead.step(np.zeros((1, 4), np.float32))
+        np.testing.assert_array_equal(o1, o2)
+        g_plain.append(float(plain._gate_now[0, 0]))
+        g_ahead.append(float(ahead._gate_now[0, 0]))
+    t = 0.005 * (np.arange(2010) + 1)  # the gate held for the step after time t
+    before = (t > 9.0) & (t < 9.45)
+    lead = (t > 9.55) & (t < 9.95)
+    assert max(np.max(np.array(g_plain)[before | lead]), np.max(np.array(g_ahead)[before])) < 1e-6
+    assert np.min(np.array(g_ahead)[lead]) == 1.0
+    assert g_plain[-1] == g_ahead[-1] == 1.0
+    with pytest.raises(ValueError, match="preview"):
+        ResidualVectorEnv(gym.make_vec("quad_env/Figure8-v0", num_envs=1,
+                                       vectorization_mode="vector_entry_point"),
+                          "adaptive", gate=(0.5, 1.0, 1), level="command")
 
 
 @pytest.mark.parametrize("env_id", ["quad_env/Figure8-v0", "quad_env/RandomTrack-v0"])
