@@ -153,10 +153,10 @@ quad_env/RandomTrack-v0:scratch-ctbr50:
 # Residual at the command level on the adaptive controller (--residual adaptive): the residual
 # shifts the base's reference acceleration (up to 3 m/s^2 per axis) and yaw rate (1 rad/s)
 # before its attitude loop and allocation, so the base's saturation logic realizes it; the
-# action head starts at zero (the base exactly); the gate fades it out on the reference, and
-# with its preview flag (the third value) it opens as soon as the previewed reference leaves
-# the vehicle (0.5 s ahead: the residual can act before a velocity step, as a feed-forward on
-# the preview; a pilot with the plain gate stayed at +5 % on figure8-uncertain at 5M steps). 200 Hz
+# action head starts at zero (the base exactly); the gate fades it out on the reference (the
+# preview gate, [0.5, 1.0, 1], which opens 0.5 s before a velocity step, did worse in an 8-minute
+# pilot: figure8-uncertain 0.328 and helix-uncertain 0.0056 m^2 at 5M steps against 0.306 and
+# 0.0030 with this gate, seed 9, both beside the sweep on the loaded machine). 200 Hz
 # decisions (the base runs every control period); the residual is low-passed (0.05 s: the
 # adaptive base crashes after the inertia jump under white noise of 0.09 m/s^2 on its reference
 # acceleration, as the first pilot's exploring residual made it, but not under the filtered
@@ -170,7 +170,7 @@ quad_env/RandomTrack-v0:residual-command:
   residual_level: command
   residual_smoothing: 0.05
   residual_scale: [3.0, 3.0, 3.0, 1.0]
-  residual_gate: [0.5, 1.0, 1]
+  residual_gate: [0.5, 1.0]
   include_estimates: true
   env_kwargs:
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
