@@ -29,7 +29,8 @@ def test_policies_import_and_act_without_torch():
         import policies, policies.residual, policies.pretrained
         import gymnasium as gym, quad_env
         for name in policies.pretrained.available():
-            env = gym.make("quad_env/Hover-v0")
+            kw = policies.pretrained.metadata(name).get("eval_env_kwargs") or {}
+            env = gym.make("quad_env/Hover-v0", **kw)
             pol = policies.pretrained.load_pretrained(name, env)
             obs, _ = env.reset(seed=0)
             a, _ = pol.predict(obs, episode_start=np.array([True]))
@@ -77,10 +78,11 @@ def test_converted_models_give_the_sb3_actions(name):
     import quad_env  # noqa: F401
     from policies.pretrained import load_pretrained
 
+    from tests.policies.data.record_reference import reference_env
+
     ref = np.load(ROOT / "tests/policies/data/pretrained_reference.npz", allow_pickle=False)
     obs, actions = ref[f"{name}.obs"], ref[f"{name}.actions"]
-    venv = gym.make_vec("quad_env/Figure8-v0", num_envs=4, vectorization_mode="vector_entry_point",
-                        max_episode_steps=200, scenario="figure8-uncertain")
+    venv = reference_env(name)
     pol = load_pretrained(name, venv)
     state = None
     got = []
@@ -97,12 +99,13 @@ def test_shipped_model_acts_single_and_vector(name):
     import gymnasium as gym
 
     import quad_env  # noqa: F401
-    from policies.pretrained import available, load_pretrained
+    from policies.pretrained import available, load_pretrained, metadata
 
     if name not in available():
         pytest.fail(f"{name} not shipped")
+    kw = metadata(name).get("eval_env_kwargs") or {}
     venv = gym.make_vec("quad_env/Figure8-v0", num_envs=4, vectorization_mode="vector_entry_point",
-                        max_episode_steps=100)
+                        max_episode_steps=100, **kw)
     pol = load_pretrained(name, venv)
     obs, _ = venv.reset(seed=0)
     state, start = None, np.ones(4, bool)
@@ -113,7 +116,7 @@ def test_shipped_model_acts_single_and_vector(name):
         obs, _, te, tr, _ = venv.step(a)
         start = te | tr
 
-    env = gym.make("quad_env/Figure8-v0", max_episode_steps=100)
+    env = gym.make("quad_env/Figure8-v0", max_episode_steps=100, **kw)
     pol1 = load_pretrained(name, env)
     ob, _ = env.reset(seed=0)
     a, st = pol1.predict(ob, state=None, episode_start=np.array([True]), deterministic=True)
@@ -129,13 +132,14 @@ def test_shipped_model_acts_single_and_vector(name):
 def test_evaluate_policy_runs_on_shipped_residual():
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from policies.pretrained import available, load_pretrained
+    from policies.pretrained import available, load_pretrained, metadata
 
     if "residual-ppo" not in available():
         pytest.fail("residual-ppo not shipped")
     from quad_env.sb3 import make_sb3_vec_env
 
-    venv = make_sb3_vec_env("quad_env/Hover-v0", num_envs=2, max_episode_steps=50)
+    venv = make_sb3_vec_env("quad_env/Hover-v0", num_envs=2, max_episode_steps=50,
+                            **(metadata("residual-ppo").get("eval_env_kwargs") or {}))
     pol = load_pretrained("residual-ppo", venv)
     mean, _ = evaluate_policy(pol, venv, n_eval_episodes=2, warn=False)
     assert np.isfinite(mean)
