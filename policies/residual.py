@@ -185,20 +185,23 @@ def _nominal(env: Any):
     return None
 
 
-def _obs_layout(env: Any) -> dict | None:
+def _attr(env: Any, name: str):
+    """``env.name`` or ``env.unwrapped.name``, the first that is set; None otherwise."""
     for e in (env, getattr(env, "unwrapped", None)):
-        layout = getattr(e, "obs_layout", None) if e is not None else None
-        if layout:
-            return dict(layout)
+        value = getattr(e, name, None) if e is not None else None
+        if value:
+            return value
     return None
+
+
+def _obs_layout(env: Any) -> dict | None:
+    layout = _attr(env, "obs_layout")
+    return dict(layout) if layout else None
 
 
 def _ctrl_dt(env: Any) -> float | None:
-    for e in (env, getattr(env, "unwrapped", None)):
-        dt = getattr(e, "ctrl_dt", None) if e is not None else None
-        if dt:
-            return float(dt)
-    return None
+    dt = _attr(env, "ctrl_dt")
+    return float(dt) if dt else None
 
 
 class _Residual:
