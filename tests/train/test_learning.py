@@ -182,6 +182,13 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         with pytest.raises(ValueError, match="action_type 'ctbr'"):
             load_run(tmp_path / "run", make_gym_vec("quad_env/RandomTrack-v0", 2, {}))
     assert cfg.policy_env_kwargs()["obs_options"] == cfg.env_kwargs["obs_options"]
+    # a sweep trial's final evaluation flies the run with those env keywords (action type,
+    # decision rate, observation options), as evaluate compare --run does
+    from train.sweep.trial import evaluate_run
+
+    rows, metrics = evaluate_run(tmp_path / "run", {"tracks": ["hover"], "conditions": ["nominal"],
+                                                    "episodes": 1, "duration": 0.5})
+    assert len(rows) == 1 and "eval_hover_nominal_mse" in metrics
 
 
 def test_asymmetric_policy_exports_to_the_safe_format_with_the_same_actions(tmp_path):

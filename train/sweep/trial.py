@@ -137,12 +137,17 @@ def evaluate_run(run_dir: str | os.PathLike, evaluation: dict, name: str = "tria
     ``eval_<track>_<condition>_{mse,crash_rate,final_error}``."""
     from evaluate.compare import evaluate_cell
     from policies.pretrained import load_run
+    from train.run import read_config
 
     ev = {**DEFAULT_EVALUATE, **evaluation}
     run_dir = str(run_dir)
 
     def factory(env):
         return load_run(run_dir, env, best=bool(ev["best"]))
+
+    # the env keywords the policy was trained with (action type, decision rate, observation
+    # options), on top of each track's, as evaluate compare --run flies a run
+    factory.env_kwargs = read_config(run_dir).policy_env_kwargs()
 
     rows, metrics = [], {}
     for t in ev["tracks"]:
