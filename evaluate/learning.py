@@ -19,7 +19,9 @@ whether it is met.
 
 Outputs in ``--out`` (default ``results/learning``): ``learning.md``, ``learning.json`` and, per
 policy, ``rows/<name>.json`` (its rows, written atomically when the policy is done: an
-interrupted evaluation resumes at the next policy; ``--fresh`` evaluates everything again).
+interrupted evaluation resumes at the next policy; ``--fresh`` evaluates everything again). A
+sweep trial whose own final evaluation (``sweep_result.json``) flew every cell with the same
+episodes and seed is not flown again: its rows are those.
 """
 
 from __future__ import annotations
@@ -62,7 +64,28 @@ def _policy_names(groups: dict[str, list[str]]) -> dict[str, str]:
     return {f"{g}-{k}": d for g, ds in groups.items() for k, d in enumerate(ds)}
 
 
-def _rows_for(name: str, factories: dict, out: Path, episodes: int, seed: int, fresh: bool) -> list[dict]:
+def _sweep_rows(run_dir: str | None, name: str, episodes: int, seed: int) -> list[dict] | None:
+    """The rows of a sweep trial's own final evaluation (``sweep_result.json``) when it flew
+    every cell with this protocol (episodes, seed, full length, final model), renamed ``name``."""
+    if run_dir is None or not (Path(run_dir) / "sweep_result.json").exists():
+        return None
+    import yaml
+
+    sweep_file = Path(run_dir).parents[1] / "sweep.yml"
+    ev = (yaml.safe_load(sweep_file.read_text(encoding="utf-8")) or {}).get("evaluate", {}) \
+        if sweep_file.exists() else None
+    if ev is None or ev.get("duration") is not None or ev.get("best"):
+        return None
+    rows = json.loads((Path(run_dir) / "sweep_result.json").read_text(encoding="utf-8")).get("evaluation", [])
+    cells = {(r["track"], r["condition"]): r for r in rows
+             if r.get("episodes") == episodes and r.get("seed") == seed and "error" not in r}
+    if any((t, c) not in cells for t in TRACKS for c in CONDITIONS):
+        return None
+    return [{**cells[(t, c)], "policy": name} for t in TRACKS for c in CONDITIONS]
+
+
+def _rows_for(name: str, factories: dict, out: Path, episodes: int, seed: int, fresh: bool,
+              run_dir: str | None = None) -> list[dict]:
     from quad_env.atomic import write_json
 
     path = out / "rows" / f"{name}.json"
@@ -71,7 +94,11 @@ def _rows_for(name: str, factories: dict, out: Path, episodes: int, seed: int, f
         if saved.get("episodes") == episodes and saved.get("seed") == seed:
             print(f"[learning] {name}: rows from {path}")
             return saved["rows"]
-    rows = run_compare({name: factories[name]}, list(TRACKS), list(CONDITIONS), episodes, seed)
+    rows = None if fresh else _sweep_rows(run_dir, name, episodes, seed)
+    if rows is not None:
+        print(f"[learning] {name}: rows from its sweep trial's evaluation ({run_dir}/sweep_result.json)")
+    else:
+        rows = run_compare({name: factories[name]}, list(TRACKS), list(CONDITIONS), episodes, seed)
     write_json(path, {"episodes": episodes, "seed": seed, "rows": rows})
     return rows
 
@@ -244,7 +271,7 @@ def main(args: argparse.Namespace) -> int:
     rows: list[dict] = []
     for k, name in enumerate([BASE, *runs]):
         print(f"[learning] {k + 1}/{len(runs) + 1}: {name}" + (f" ({runs[name]})" if name in runs else ""))
-        rows += _rows_for(name, factories, out, args.episodes, args.seed, args.fresh)
+        rows += _rows_for(name, factories, out, args.episodes, args.seed, args.fresh, runs.get(name))
     summary = summarize_groups(rows, groups)
     crit = criteria(summary)
     write_json(out / "learning.json", {"groups": groups, "episodes": args.episodes, "seed": args.seed,

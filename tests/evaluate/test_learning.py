@@ -78,3 +78,22 @@ def test_runs_of_a_sweep_are_grouped_by_residual_and_ordered_by_seed(tmp_path):
     assert list(g) == ["residual", "scratch"]
     assert [p.rsplit("/", 1)[1] for p in g["scratch"]] == ["t0None", "t2None"]
     assert len(g["residual"]) == 1
+
+
+def test_a_sweep_trials_own_evaluation_is_reused_only_when_it_is_the_same_protocol(tmp_path):
+    from evaluate.learning import _sweep_rows
+
+    run = tmp_path / "runs" / "t0"
+    run.mkdir(parents=True)
+    rows = [{**_row("t0-key", t, c, 0.1), "seed": 0} for t in TRACKS for c in CONDITIONS]
+    (run / "sweep_result.json").write_text(json.dumps({"evaluation": rows}))
+    (tmp_path / "sweep.yml").write_text("evaluate: {episodes: 10, duration: null, best: false}\n")
+    got = _sweep_rows(str(run), "scratch-0", 10, 0)
+    assert got is not None and len(got) == len(rows) and {r["policy"] for r in got} == {"scratch-0"}
+    assert _sweep_rows(str(run), "scratch-0", 5, 0) is None  # other episode count
+    assert _sweep_rows(str(run), "scratch-0", 10, 1) is None  # other seeds
+    (tmp_path / "sweep.yml").write_text("evaluate: {episodes: 10, duration: 5.0}\n")
+    assert _sweep_rows(str(run), "scratch-0", 10, 0) is None  # shortened flights
+    (tmp_path / "sweep.yml").write_text("evaluate: {episodes: 10}\n")
+    (run / "sweep_result.json").write_text(json.dumps({"evaluation": rows[:-1]}))
+    assert _sweep_rows(str(run), "scratch-0", 10, 0) is None  # a cell missing
