@@ -17,7 +17,7 @@ and figure-8, the whole flight otherwise), final position error, crash (terminat
 time limit), control effort (time-mean collective thrust in N and RMS body torque in N m, from
 the applied wrench), smoothness (mean step-to-step action change ``|a_t - a_{t-1}|`` in the
 policy's own action units, and the rate at which the applied roll/pitch torque flips sign from
-one control period to the next). Reported as the mean (and standard deviation) over the episodes that did
+one env step (decision) to the next). Reported as the mean (and standard deviation) over the episodes that did
 not crash, with the crash rate beside it.
 
 Outputs in ``--out`` (default ``results/compare``): ``compare.md``, ``compare.csv``,
@@ -307,7 +307,7 @@ def format_markdown(rows: list[dict], episodes: int) -> str:
              "(m^2) over the tracking phase (t >= 10 s on the helix and figure-8, the whole flight "
              "otherwise), mean +- std over the episodes that did not crash; final error (m); crash "
              "rate; effort: mean thrust (N) and RMS torque (mN m); smoothness: mean |a_t - a_{t-1}| "
-             "(the policy's action units) and the roll/pitch torque sign-flip rate per control period.", ""]
+             "(the policy's action units) and the roll/pitch torque sign-flip rate per decision.", ""]
     keys = []
     for r in rows:
         k = (r["track"], r["condition"])

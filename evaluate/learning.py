@@ -200,7 +200,7 @@ def criteria(summary: list[dict]) -> list[dict]:
     if s:
         (da, da_sd), (fl, fl_sd) = s["action_change"], s["torque_flip_rate"]
         out.append({"criterion": "scratch: hover steady, no step-to-step torque sign flip",
-                    "target": "flip rate < 0.25 per period",
+                    "target": "flip rate < 0.25 per decision",
                     "measured": f"mean |a_t - a_t-1| {da:.3g} +- {da_sd:.2g}; flip rate {fl:.3f} +- {fl_sd:.3f} "
                                 f"(adaptive: {s['base_action_change']:.3g}, {s['base_torque_flip_rate']:.3f})",
                     "met": bool(fl < 0.25)})

@@ -104,7 +104,8 @@ class EpisodeMetrics:
     torque, N m, from ``info["applied_wrench"]``) and smoothness: the mean step-to-step action
     change ``mean_k |a_t,k - a_{t-1},k|`` (in the env's action units, per decision; from the
     actions given to ``add_batch``) and the torque sign-flip rate (the fraction of consecutive
-    control periods on which the applied roll or pitch torque changes sign, averaged over the two
+    env steps (decisions; one control period unless ``action_repeat``) on which the applied roll
+    or pitch torque (the last period's) changes sign, averaged over the two
     axes: about 1 in a bang-bang limit cycle, near 0 in smooth flight)."""
 
     def __init__(self, n: int, t_start: float = 0.0) -> None:
