@@ -14,7 +14,6 @@ Output: a Markdown table on stdout (and JSON with ``--json``, written atomically
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time

@@ -38,7 +38,6 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import json
 import math
 import time
 from pathlib import Path

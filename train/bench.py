@@ -19,7 +19,6 @@ between collecting rollouts (env + policy inference) and the update.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
