@@ -179,12 +179,23 @@ def export(run_dir: str | Path, name: str, *, dest: str | Path | None = None, be
     if (src / "state.json").exists() and src != run:
         with open(src / "state.json", encoding="utf-8") as fh:
             best_state = json.load(fh)
+    command, sweep = summary.get("command"), None
+    if (run / "sweep_trial.json").exists() and (run.parents[1] / "sweep.yml").exists():
+        # a sweep trial: the equivalent python -m train command, and where it came from
+        from train.sweep.spec import load_spec
+        from train.sweep.trial import train_command
+
+        trial = json.loads((run / "sweep_trial.json").read_text(encoding="utf-8"))
+        spec = load_spec(run.parents[1] / "sweep.yml")
+        command = train_command(spec.base, trial["params"]) or command
+        sweep = {"name": spec.name, "trial": trial["key"], "params": trial["params"]}
     meta = {
         "name": name,
         **policy_meta(cfg),
+        **({"sweep": sweep} if sweep else {}),
         "source": "best" if src != run else "final",
         "source_num_timesteps": best_state.get("num_timesteps", summary.get("num_timesteps")),
-        "command": summary.get("command"),
+        "command": command,
         "num_timesteps": summary.get("num_timesteps"),
         "wall_time": summary.get("wall_time"),
         "training_curve": summary.get("history", []),

@@ -95,6 +95,14 @@ def test_a_grid_of_variants_pairs_keys_instead_of_crossing_them(tmp_path):
     key = trial_key({"variant": variants[1], "seed": 2})
     assert key.startswith("entry=quad_env_RandomTrack-v0_residual-command,residual=adaptive,seed=2-")
     assert config_label({"variant": variants[0], "seed": 0}) == "entry=quad_env/RandomTrack-v0:scratch-ctbr50"
+    # the equivalent python -m train command (a key without a flag: none)
+    from train.sweep.trial import train_command
+
+    assert train_command(spec.base, {"variant": variants[1], "seed": 2}) == (
+        "python -m train --algo ppo --env quad_env/RandomTrack-v0 --entry "
+        "quad_env/RandomTrack-v0:residual-command --residual adaptive --seed 2 --timesteps 100000000 "
+        "--max-wall-time 1800 --threads 1 --numba-threads 1")
+    assert train_command(spec.base, {"env_kwargs.randomize.velocity_offset": 1.0}) is None
     # an entry without residual settings refuses a residual (and the reverse), as on the command line
     with pytest.raises(ValueError, match="drop --residual"):
         build_trial_config(spec.base, {"variant": {**variants[0], "residual": "adaptive"}}, tmp_path / "x")
@@ -391,11 +399,11 @@ def test_run_trial_trains_evaluates_and_then_only_reports(tmp_path):
     assert (run_dir / "run.json").stat().st_mtime_ns == stamp
 
 
-@pytest.mark.parametrize("name, params", [("ppo", {"residual": None, "seed": 0}),
-                                          ("residual-ppo", {"residual": "adaptive", "seed": 0})])
-def test_shipped_sweep_reproduces_the_shipped_models_commands(name, params, monkeypatch, tmp_path):
-    """Seed 0 of train/configs/sweeps/shipped.yml is the configuration the shipped model was
-    trained with: the one its recorded `python -m train` command builds."""
+@pytest.mark.parametrize("name", ["ppo", "residual-ppo"])
+def test_the_shipped_models_come_from_a_shipped_sweep_and_their_command_is_that_trial(name, monkeypatch,
+                                                                                    tmp_path):
+    """A shipped model records the sweep trial it was trained in (a file of
+    train/configs/sweeps/) and a `python -m train` command that builds the same configuration."""
     import shlex
 
     import train.run
@@ -403,11 +411,13 @@ def test_shipped_sweep_reproduces_the_shipped_models_commands(name, params, monk
     from train.sweep.trial import _config_differences
 
     meta = json.loads((ROOT / "policies" / "pretrained" / f"{name}.json").read_text())
+    assert "sweep" in meta, f"{name} was not trained by a shipped sweep"
+    spec = load_spec(ROOT / "train" / "configs" / "sweeps" / f"{meta['sweep']['name']}.yml")
+    cfg = build_trial_config(spec.base, meta["sweep"]["params"], tmp_path / "run")
     argv = shlex.split(meta["command"])[3:]  # after "python -m train"
     seen = {}
     monkeypatch.setattr(train.run, "train", lambda cfg, **kw: seen.setdefault("cfg", cfg) and {"status": "completed"})
     main(argv)
-    spec = load_spec(ROOT / "train" / "configs" / "sweeps" / "shipped.yml")
-    cfg = build_trial_config(spec.base, params, tmp_path / "run")
     assert _config_differences(seen["cfg"], cfg) == []
     assert cfg.max_wall_time == seen["cfg"].max_wall_time == 1800
+    assert meta["seed"] == cfg.seed == 0

@@ -43,6 +43,34 @@ def trial_key(params: dict) -> str:
     return f"{text}-{digest}"
 
 
+#: training keys -> the ``python -m train`` flag that sets them
+_FLAGS = {("algo",): "--algo", ("env_id",): "--env", ("entry",): "--entry", ("residual",): "--residual",
+          ("seed",): "--seed", ("timesteps",): "--timesteps", ("n_envs",): "--n-envs",
+          ("max_wall_time",): "--max-wall-time", ("eval_freq",): "--eval-freq",
+          ("checkpoint_freq",): "--checkpoint-freq"}
+
+
+def train_command(base: dict, params: dict) -> str | None:
+    """The ``python -m train`` command that trains the trial ``params`` of a sweep with ``base``
+    (the same configuration: the test builds both), or None when a key has no flag."""
+    import shlex
+
+    merged = _deep_merge(_nested(base), _nested(params))
+    merged.pop("config_file", None)
+    args = ["python", "-m", "train"]
+    hp = merged.pop("hyperparams", None) or {}
+    for path, flag in _FLAGS.items():
+        if path[0] in merged:
+            v = merged.pop(path[0])
+            if v is not None:
+                args += [flag, _value_text(int(float(v)) if path[0] in _INT_FIELDS else v)]
+    for k in sorted(hp):
+        args += ["--hp", f"{k}={_value_text(hp[k])}"]
+    if merged:  # env_kwargs and the like: no flag that sets them whole
+        return None
+    return " ".join(shlex.quote(a) for a in args) + " --threads 1 --numba-threads 1"
+
+
 def config_label(params: dict) -> str:
     """The configuration a trial belongs to: its parameters other than the seed."""
     rest = {k: v for k, v in _flat(params).items() if canonical_key(k) != ("seed",)}
@@ -221,7 +249,8 @@ def run_trial(params: dict, sweep: dict, report: Callable[[dict], None] | None =
             cfg = read_config(run_dir)
             cfg.threads, cfg.progress_bar = threads.get("torch_threads", cfg.threads), False
         reporter = _make_reporter(report, {"trial": key, **threads})
-        summary = train(cfg, resume=resume, callbacks=[reporter], command=f"python -m train sweep ({key})")
+        command = train_command(sweep["base"], params) or f"python -m train sweep ({key})"
+        summary = train(cfg, resume=resume, callbacks=[reporter], command=command)
         steps_before = summary["num_timesteps"] - summary["steps_this_session"]
         if not (summary["status"] == "completed" or summary["status"].startswith("stopped (wall-clock")):
             raise RuntimeError(f"trial {key}: training ended with status {summary['status']!r}")
