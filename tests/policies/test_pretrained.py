@@ -295,7 +295,7 @@ def test_damaged_weights_are_detected(tmp_path):
     import gymnasium as gym
 
     import quad_env  # noqa: F401
-    from policies.pretrained import PRETRAINED_DIR, load_pretrained
+    from policies.pretrained import PRETRAINED_DIR, load_pretrained, metadata
 
     for suffix in (".safetensors", ".json"):
         shutil.copy(PRETRAINED_DIR / f"ppo{suffix}", tmp_path / f"ppo{suffix}")
@@ -304,7 +304,8 @@ def test_damaged_weights_are_detected(tmp_path):
     raw[-5] ^= 0xFF
     w.write_bytes(bytes(raw))
     with pytest.raises(ValueError, match="SHA-256"):
-        load_pretrained("ppo", gym.make("quad_env/Hover-v0"), folder=tmp_path)
+        load_pretrained("ppo", gym.make("quad_env/Hover-v0", **(metadata("ppo").get("eval_env_kwargs") or {})),
+                        folder=tmp_path)
 
 
 def test_obs_normalizer_matches_vecnormalize():
