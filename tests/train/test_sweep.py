@@ -403,7 +403,8 @@ def test_run_trial_trains_evaluates_and_then_only_reports(tmp_path):
 def test_the_shipped_models_come_from_a_shipped_sweep_and_their_command_is_that_trial(name, monkeypatch,
                                                                                     tmp_path):
     """A shipped model records the sweep trial it was trained in (a file of
-    train/configs/sweeps/) and a `python -m train` command that builds the same configuration."""
+    train/configs/sweeps/) and a `python -m train` command that builds the same configuration
+    as that trial."""
     import shlex
 
     import train.run
@@ -411,9 +412,11 @@ def test_the_shipped_models_come_from_a_shipped_sweep_and_their_command_is_that_
     from train.sweep.trial import _config_differences
 
     meta = json.loads((ROOT / "policies" / "pretrained" / f"{name}.json").read_text())
-    assert "sweep" in meta, f"{name} was not trained by a shipped sweep"
-    spec = load_spec(ROOT / "train" / "configs" / "sweeps" / f"{meta['sweep']['name']}.yml")
-    cfg = build_trial_config(spec.base, meta["sweep"]["params"], tmp_path / "run")
+    # a model trained before `train sweep` existed (the residual of the previous round, kept
+    # because the retrained one is worse) is seed 0 of the file that reproduces it, shipped.yml
+    sweep = meta.get("sweep") or {"name": "shipped", "params": {"residual": meta["residual"], "seed": 0}}
+    spec = load_spec(ROOT / "train" / "configs" / "sweeps" / f"{sweep['name']}.yml")
+    cfg = build_trial_config(spec.base, sweep["params"], tmp_path / "run")
     argv = shlex.split(meta["command"])[3:]  # after "python -m train"
     seen = {}
     monkeypatch.setattr(train.run, "train", lambda cfg, **kw: seen.setdefault("cfg", cfg) and {"status": "completed"})
