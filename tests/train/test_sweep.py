@@ -112,6 +112,23 @@ def test_a_grid_of_variants_pairs_keys_instead_of_crossing_them(tmp_path):
             load_spec({"grid": bad})
 
 
+def test_a_run_folder_with_its_steps_rounded_up_is_the_same_configuration(tmp_path):
+    """``train`` stores the step count rounded up to whole rollouts; resuming a sweep compares
+    the run folder's configuration with the trial's, and that rounding is no difference."""
+    import copy
+
+    from train.sweep.trial import _config_differences
+
+    base = {"algo": "ppo", "env": "quad_env/RandomTrack-v0", "timesteps": 1000, "n_envs": 8,
+            "hp.n_steps": 64}
+    cfg = build_trial_config(base, {"seed": 0}, tmp_path / "run")
+    stored = copy.deepcopy(cfg)
+    stored.timesteps = 1024  # 2 rollouts of 8 x 64
+    assert _config_differences(stored, cfg) == []
+    stored.timesteps = 1536  # a third rollout: another run
+    assert _config_differences(stored, cfg) == ["timesteps"]
+
+
 def test_trial_keys_are_stable_readable_and_distinct():
     a = trial_key({"seed": 0, "hp.learning_rate": 3e-4})
     assert a == trial_key({"hp.learning_rate": 3e-4, "seed": 0})

@@ -109,7 +109,15 @@ def _normalized(d: dict) -> dict:
 
 
 def _config_differences(a, b) -> list[str]:
+    """Training keys on which the configurations ``a`` (a run folder's) and ``b`` differ. A run
+    stores its step count rounded up to whole rollouts (``train.run``), so ``a.timesteps`` is
+    the same as ``b``'s when it is ``b``'s rounded up (PPO: rollouts of ``n_envs x n_steps``)."""
     da, db = _normalized(a.to_dict()), _normalized(b.to_dict())
+    if da.get("timesteps") != db.get("timesteps") and da.get("timesteps") and db.get("timesteps"):
+        n_steps = (b.hyperparams or {}).get("n_steps") if b.algo == "ppo" else 1
+        rollout = int(b.n_envs) * int(n_steps or 1)
+        if int(da["timesteps"]) == -(-int(db["timesteps"]) // rollout) * rollout:
+            da["timesteps"] = db["timesteps"]
     return sorted(k for k in set(da) | set(db) if k not in _RUNTIME_FIELDS and da.get(k) != db.get(k))
 
 
