@@ -164,8 +164,10 @@ def criteria(summary: list[dict]) -> list[dict]:
     def change(group, track, cond, limit, what):
         s = _find(summary, group, track, cond)
         m, sd = s["change"] if s else (math.nan, math.nan)
-        out.append({"criterion": what, "target": f"<= {limit:+.0%}",
-                    "measured": f"{m:+.1%} +- {sd:.1%}" if s else "missing",
+        measured = "missing" if not s else (f"{m:+.1%} +- {sd:.1%}" if math.isfinite(m) else
+                                             f"no flight to compare: {s['crashes']}/{s['episodes']} "
+                                             f"crashed (base {s['base_crashes']})")
+        out.append({"criterion": what, "target": f"<= {limit:+.0%}", "measured": measured,
                     "met": (bool(m <= limit) if math.isfinite(m) else False) if s else None})
 
     for track, cond in (("figure8", "uncertain"), ("figure8", "randomized"), ("figure8", "wind"),
@@ -230,6 +232,8 @@ def format_markdown(summary: list[dict], crit: list[dict], groups: dict[str, lis
     for s in summary:
         ch = s["change"]
         chs = "-" if not math.isfinite(ch[0]) else f"{ch[0]:+.1%} +- {ch[1]:.1%}"
+        if s["base_mse"] < 1e-12:  # the base holds a hover to round-off: no meaningful ratio
+            chs = "(base ~0)"
         lines.append(f"| {s['group']} | {s['track']} | {s['condition']} | {_pm(s['mse'])} | "
                      f"{s['base_mse']:.3g} | {chs} | {s['crashes']}/{s['episodes']} ({s['base_crashes']}) | "
                      f"{_pm(s['action_change'], '.2g')} | {_pm(s['torque_flip_rate'], '.2f')} |")
