@@ -103,6 +103,8 @@ def test_a_grid_of_variants_pairs_keys_instead_of_crossing_them(tmp_path):
         "quad_env/RandomTrack-v0:residual-command --residual adaptive --seed 2 --timesteps 100000000 "
         "--max-wall-time 1800 --threads 1 --numba-threads 1")
     assert train_command(spec.base, {"env_kwargs.randomize.velocity_offset": 1.0}) is None
+    assert train_command({**spec.base, "config_file": "my.yml"}, {"seed": 0}).startswith(
+        "python -m train --config my.yml --algo ppo")
     # an entry without residual settings refuses a residual (and the reverse), as on the command line
     with pytest.raises(ValueError, match="drop --residual"):
         build_trial_config(spec.base, {"variant": {**variants[0], "residual": "adaptive"}}, tmp_path / "x")

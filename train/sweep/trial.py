@@ -56,8 +56,10 @@ def train_command(base: dict, params: dict) -> str | None:
     import shlex
 
     merged = _deep_merge(_nested(base), _nested(params))
-    merged.pop("config_file", None)
     args = ["python", "-m", "train"]
+    if merged.get("config_file"):
+        args += ["--config", str(merged["config_file"])]
+    merged.pop("config_file", None)
     hp = merged.pop("hyperparams", None) or {}
     for path, flag in _FLAGS.items():
         if path[0] in merged:
