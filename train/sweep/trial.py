@@ -24,7 +24,7 @@ def _value_text(v: Any) -> str:
     return str(v)
 
 
-def _flat(params: dict) -> dict:
+def flat_params(params: dict) -> dict:
     """The trial's parameters with a ``variant``'s keys in place of it (for names and labels)."""
     out = {k: v for k, v in params.items() if canonical_key(k) != ("variant",)}
     for k, v in params.items():
@@ -37,17 +37,17 @@ def trial_key(params: dict) -> str:
     """The folder name of a trial: its parameters (sorted, readable, shortened) and a hash of
     them, so that the same parameters always map to the same run folder."""
     digest = hashlib.sha1(json.dumps(params, sort_keys=True, default=str).encode()).hexdigest()[:8]
-    flat = _flat(params)
+    flat = flat_params(params)
     text = ",".join(f"{k}={_value_text(flat[k])}" for k in sorted(flat)) or "base"
     text = re.sub(r"[^A-Za-z0-9._=,+-]", "_", text)[:80]
     return f"{text}-{digest}"
 
 
 #: training keys -> the ``python -m train`` flag that sets them
-_FLAGS = {("algo",): "--algo", ("env_id",): "--env", ("entry",): "--entry", ("residual",): "--residual",
-          ("seed",): "--seed", ("timesteps",): "--timesteps", ("n_envs",): "--n-envs",
-          ("max_wall_time",): "--max-wall-time", ("eval_freq",): "--eval-freq",
-          ("checkpoint_freq",): "--checkpoint-freq"}
+_FLAGS = {"algo": "--algo", "env_id": "--env", "entry": "--entry", "residual": "--residual",
+          "seed": "--seed", "timesteps": "--timesteps", "n_envs": "--n-envs",
+          "max_wall_time": "--max-wall-time", "eval_freq": "--eval-freq",
+          "checkpoint_freq": "--checkpoint-freq"}
 
 
 def train_command(base: dict, params: dict) -> str | None:
@@ -61,11 +61,10 @@ def train_command(base: dict, params: dict) -> str | None:
         args += ["--config", str(merged["config_file"])]
     merged.pop("config_file", None)
     hp = merged.pop("hyperparams", None) or {}
-    for path, flag in _FLAGS.items():
-        if path[0] in merged:
-            v = merged.pop(path[0])
-            if v is not None:
-                args += [flag, _value_text(int(float(v)) if path[0] in _INT_FIELDS else v)]
+    for key, flag in _FLAGS.items():
+        v = merged.pop(key, None)
+        if v is not None:
+            args += [flag, _value_text(int(float(v)) if key in _INT_FIELDS else v)]
     for k in sorted(hp):
         args += ["--hp", f"{k}={_value_text(hp[k])}"]
     if merged:  # env_kwargs and the like: no flag that sets them whole
@@ -75,7 +74,7 @@ def train_command(base: dict, params: dict) -> str | None:
 
 def config_label(params: dict) -> str:
     """The configuration a trial belongs to: its parameters other than the seed."""
-    rest = {k: v for k, v in _flat(params).items() if canonical_key(k) != ("seed",)}
+    rest = {k: v for k, v in flat_params(params).items() if canonical_key(k) != ("seed",)}
     return ", ".join(f"{k}={_value_text(rest[k])}" for k in sorted(rest)) or "base"
 
 
@@ -114,11 +113,12 @@ def _config_differences(a, b) -> list[str]:
     """Training keys on which the configurations ``a`` (a run folder's) and ``b`` differ. A run
     stores its step count rounded up to whole rollouts (``train.run``), so ``a.timesteps`` is
     the same as ``b``'s when it is ``b``'s rounded up (PPO: rollouts of ``n_envs x n_steps``)."""
+    from train.run import round_timesteps
+
     da, db = _normalized(a.to_dict()), _normalized(b.to_dict())
     if da.get("timesteps") != db.get("timesteps") and da.get("timesteps") and db.get("timesteps"):
         n_steps = (b.hyperparams or {}).get("n_steps") if b.algo == "ppo" else 1
-        rollout = int(b.n_envs) * int(n_steps or 1)
-        if int(da["timesteps"]) == -(-int(db["timesteps"]) // rollout) * rollout:
+        if int(da["timesteps"]) == round_timesteps(db["timesteps"], 0, int(b.n_envs) * int(n_steps or 1)):
             da["timesteps"] = db["timesteps"]
     return sorted(k for k in set(da) | set(db) if k not in _RUNTIME_FIELDS and da.get(k) != db.get(k))
 
