@@ -46,6 +46,16 @@ Gaussian exploration on this channel needs the filter. The learner then
 observes the env's observation (and optionally the estimates) without a base action (the base
 acts after the residual is chosen).
 
+**Residual cost** (``penalty = w``, training wrappers only): the reward gets the term
+``-w |clip(a_res, -1, 1)|^2`` (``info["reward_terms"]["residual"]``), on the learner's raw output,
+before the gate and the low-pass. Where the gate is closed (or the base alone is best) the
+residual has no effect on the return, so without this term the policy gradient there is pure
+noise and the output drifts as a random walk; the network carries that drift into the states
+where the gate opens (measured on the first command-level residuals: a constant output of
+(0.13, 0.31, -0.47, 0) on the reference, 1.4 m/s^2 once the helix's velocity step opened the
+gate, which then pushed the vehicle away from its reference). The cost gives those states a
+consistent pull towards zero, the base.
+
 * ``ResidualEnv(env, base="adaptive", scale=0.1)``: single-env ``gymnasium.Wrapper``.
 * ``ResidualVectorEnv(vec_env, base="adaptive", scale=0.1)``: ``gymnasium.vector.VectorWrapper``
   for a (natively batched) vector env, in any autoreset mode; in ``SAME_STEP`` mode the
@@ -371,6 +381,28 @@ class _Residual:
         return np.clip(base_action + res.astype(dtype), -1.0, 1.0).astype(dtype, copy=False)
 
 
+def _penalty_weight(penalty) -> float:
+    w = float(penalty) if isinstance(penalty, (int, float, np.floating)) else np.nan
+    if not (np.isfinite(w) and w >= 0.0):
+        raise ValueError(f"penalty must be a finite weight >= 0, got {penalty!r}")
+    return w
+
+
+def _residual_cost(weight: float, residual: np.ndarray) -> np.ndarray:
+    """``weight |clip(a_res, -1, 1)|^2`` per row (the residual cost, module docstring)."""
+    r = np.clip(np.asarray(residual, dtype=np.float64), -1.0, 1.0)
+    return weight * np.einsum("ij,ij->i", r, r)
+
+
+def _with_residual_term(terms, cost):
+    """``info["reward_terms"]`` with the signed residual term added (a new dict; with the
+    vector env's ``_key`` masks, the term's mask too)."""
+    out = {**terms, "residual": -cost}
+    if "_alive" in terms:
+        out["_residual"] = np.ones(np.shape(cost), dtype=bool)
+    return out
+
+
 class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
     """Single-env residual wrapper: action ``a_res`` in ``[-1, 1]^4``, applied action
     ``clip(base(obs) + scale * a_res, -1, 1)``; observation ``[obs, base_action(, estimates)]``.
@@ -386,14 +418,18 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
             too): fade the residual out near the reference (see the module docstring).
         level: ``"action"`` (default) or ``"command"`` (see the module docstring).
         smoothing: low-pass time constant of the command-level residual (s), 0: none.
+        penalty: weight ``w`` of the residual cost ``-w |a_res|^2`` in the reward (0: none;
+            see the module docstring).
     """
 
     def __init__(self, env: gym.Env, base: Any = "adaptive", scale=DEFAULT_SCALE,
                  include_estimates: bool = False, gate=None, level: str = "action",
-                 smoothing: float = 0.0) -> None:
+                 smoothing: float = 0.0, penalty: float = 0.0) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, base=base, scale=scale,
                                                  include_estimates=include_estimates, gate=gate,
-                                                 level=level, smoothing=smoothing)
+                                                 level=level, smoothing=smoothing,
+                                                 penalty=penalty)
+        self.penalty = _penalty_weight(penalty)
         gym.Wrapper.__init__(self, env)
         space = _action_box(env.action_space)
         self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env),
@@ -426,6 +462,11 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
             base_action = self._base_action[0]
         obs, reward, terminated, truncated, info = self.env.step(applied[0])
         info = dict(info)
+        if self.penalty > 0.0:
+            cost = float(_residual_cost(self.penalty, res)[0])
+            reward = reward - cost
+            if "reward_terms" in info:
+                info["reward_terms"] = _with_residual_term(info["reward_terms"], cost)
         info["base_action"] = base_action
         info["residual_action"] = np.asarray(action, dtype=np.float32)
         info["applied_action"] = applied[0]
@@ -449,12 +490,14 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
     the controller memory of a sub-env is reset when that sub-env starts a new episode
     (``NEXT_STEP``: on the step after the one that ended; ``SAME_STEP``: on the ending step, and
     ``infos["final_obs"]`` is augmented; ``DISABLED``: on ``reset(options={"reset_mask": m})``).
-    Same arguments as ``ResidualEnv`` (``level``: ``"action"`` or ``"command"``).
+    Same arguments as ``ResidualEnv`` (``level``: ``"action"`` or ``"command"``; ``penalty``:
+    the residual cost's weight).
     """
 
     def __init__(self, env: gym.vector.VectorEnv, base: Any = "adaptive", scale=DEFAULT_SCALE,
                  include_estimates: bool = False, gate=None, level: str = "action",
-                 smoothing: float = 0.0) -> None:
+                 smoothing: float = 0.0, penalty: float = 0.0) -> None:
+        self.penalty = _penalty_weight(penalty)
         gym.vector.VectorWrapper.__init__(self, env)
         space = _action_box(env.single_action_space)
         self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env),
@@ -492,6 +535,12 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
             applied = self._apply(self._base_action, res, self._gate_now)
         obs, rewards, terminations, truncations, infos = self.env.step(applied)
         obs = np.asarray(obs)
+        if self.penalty > 0.0:
+            cost = _residual_cost(self.penalty, res)
+            rewards = np.asarray(rewards) - cost.astype(np.asarray(rewards).dtype)
+            if "reward_terms" in infos:
+                infos = dict(infos)
+                infos["reward_terms"] = _with_residual_term(infos["reward_terms"], cost)
         done = np.logical_or(terminations, truncations)
         if self._mode == gym.vector.AutoresetMode.SAME_STEP:
             if np.any(done) and "final_obs" in infos:

@@ -253,10 +253,7 @@ def resolve(args: argparse.Namespace):
     from train.envs import make_single
 
     try:  # the env accepts its keyword arguments (and the residual options), or say which
-        make_single(cfg.env_id, cfg.env_kwargs, residual=cfg.residual, residual_scale=cfg.residual_scale,
-                    include_estimates=cfg.include_estimates, residual_gate=cfg.residual_gate,
-                    residual_level=cfg.residual_level,
-                    residual_smoothing=cfg.residual_smoothing).close()
+        make_single(cfg.env_id, cfg.env_kwargs, **cfg.residual_kwargs()).close()
     except Exception as e:  # noqa: BLE001 - any construction error is a bad argument
         flag = "--env-kwarg" if env_kwargs else "--env"
         if cfg.residual is not None and not isinstance(e, TypeError):

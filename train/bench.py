@@ -110,10 +110,7 @@ def _entry_rate(key: str, updates: int, torch_threads: int, hp: dict | None = No
                        overrides={"out": "/tmp/unused", "hyperparams": hp or None})
     kw = _algo_kwargs(cfg)
     gamma = float(kw.get("gamma", 0.99))
-    venv = make_sb3_vec(cfg.env_id, cfg.n_envs, cfg.env_kwargs, residual=cfg.residual,
-                        residual_scale=cfg.residual_scale, include_estimates=cfg.include_estimates,
-                        residual_gate=cfg.residual_gate, residual_level=cfg.residual_level,
-                        residual_smoothing=cfg.residual_smoothing, seed=0, normalize=cfg.normalize, gamma=gamma)
+    venv = make_sb3_vec(cfg.env_id, cfg.n_envs, cfg.env_kwargs, **cfg.residual_kwargs(), seed=0, normalize=cfg.normalize, gamma=gamma)
     if cfg.policy == "AsymmetricMlpPolicy":
         from train.policies import privileged_slice
 

@@ -49,14 +49,14 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 META_KEYS = (
     "n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eval_env_kwargs",
     "residual_scale", "include_estimates", "residual_gate", "residual_level",
-    "residual_smoothing", "curriculum",
+    "residual_smoothing", "residual_penalty", "curriculum",
     "eval_freq", "eval_tracks", "checkpoint_freq",
     "frame_stack", "callback", "env_wrapper", "vec_env_wrapper", "normalize_kwargs",
 )
 
 #: Keys that configure the residual wrapper (an entry with any of them needs a base controller).
 RESIDUAL_KEYS = ("residual_scale", "include_estimates", "residual_gate", "residual_level",
-                 "residual_smoothing")
+                 "residual_smoothing", "residual_penalty")
 
 #: Keys rl-zoo3 (2.x, ``ExperimentManager._preprocess_hyperparams``) consumes itself; every other
 #: key of the entry it reads goes to the algorithm's constructor.
@@ -94,6 +94,7 @@ class TrainConfig:
     residual_gate: list | None = None  # (m, m/s): fade the residual out near the reference
     residual_level: str = "action"  # "action" (normalized output) or "command" (before allocation)
     residual_smoothing: float = 0.0  # s: low-pass time constant of a command-level residual
+    residual_penalty: float = 0.0  # weight w of the reward's residual cost -w |a_res|^2 (training only)
     curriculum: dict | None = None  # train.callbacks.CurriculumCallback schedule (None: off)
     eval_tracks: list = field(default_factory=lambda: ["figure8-uncertain"])
     eval_freq: int = 200_000  # env steps (all envs together) between evaluations; 0 = never
@@ -108,6 +109,16 @@ class TrainConfig:
     @property
     def mode(self) -> str:
         return "residual" if self.residual else "scratch"
+
+    def residual_kwargs(self) -> dict:
+        """The residual wrapper's keyword arguments of ``train.envs.make_gym_vec`` (and of
+        ``make_single``, ``make_sb3_vec``): the base (None: learned from scratch) and its
+        options."""
+        return {"residual": self.residual, "residual_scale": self.residual_scale,
+                "include_estimates": self.include_estimates, "residual_gate": self.residual_gate,
+                "residual_level": self.residual_level,
+                "residual_smoothing": self.residual_smoothing,
+                "residual_penalty": self.residual_penalty}
 
     def policy_env_kwargs(self) -> dict:
         """The env keyword arguments that the policy's inputs and outputs depend on, for
@@ -260,6 +271,8 @@ def build_config(*, algo: str, env_id: str, residual: str | None = None,
         cfg.residual_level = str(hp.pop("residual_level"))
     if "residual_smoothing" in hp:
         cfg.residual_smoothing = float(hp.pop("residual_smoothing"))
+    if "residual_penalty" in hp:
+        cfg.residual_penalty = float(hp.pop("residual_penalty"))
     if "curriculum" in hp:
         cfg.curriculum = dict(hp.pop("curriculum") or {}) or None
     if "eval_tracks" in hp:

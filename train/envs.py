@@ -42,7 +42,8 @@ def make_gym_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *,
                  residual: str | Any | None = None, residual_scale=0.1,
                  include_estimates: bool = False, autoreset_mode=SAME_STEP,
                  residual_gate=None, residual_level: str = "action",
-                 residual_smoothing: float = 0.0) -> gym.vector.VectorEnv:
+                 residual_smoothing: float = 0.0,
+                 residual_penalty: float = 0.0) -> gym.vector.VectorEnv:
     """The natively batched vector env (SAME_STEP autoreset by default), with the residual
     wrapper when ``residual`` names a base controller."""
     register_envs(env_id)
@@ -59,14 +60,15 @@ def make_gym_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *,
 
         env = ResidualVectorEnv(env, base=residual, scale=residual_scale,
                                 include_estimates=include_estimates, gate=residual_gate,
-                                level=residual_level, smoothing=residual_smoothing)
+                                level=residual_level, smoothing=residual_smoothing,
+                                penalty=residual_penalty)
     return env
 
 
 def make_single(env_id: str, env_kwargs: dict | None = None, *, residual=None,
                 residual_scale=0.1, include_estimates: bool = False,
                 residual_gate=None, residual_level: str = "action",
-                residual_smoothing: float = 0.0) -> gym.Env:
+                residual_smoothing: float = 0.0, residual_penalty: float = 0.0) -> gym.Env:
     """One env through ``gym.make`` (with the residual wrapper when asked)."""
     register_envs(env_id)
     env = gym.make(env_id, **_held_episode_length(gym.spec(env_id), dict(env_kwargs or {})))
@@ -75,7 +77,8 @@ def make_single(env_id: str, env_kwargs: dict | None = None, *, residual=None,
 
         env = ResidualEnv(env, base=residual, scale=residual_scale,
                           include_estimates=include_estimates, gate=residual_gate,
-                          level=residual_level, smoothing=residual_smoothing)
+                          level=residual_level, smoothing=residual_smoothing,
+                          penalty=residual_penalty)
     return env
 
 
@@ -99,7 +102,7 @@ def make_sb3_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *, re
                  residual_scale=0.1, include_estimates: bool = False, seed: int | None = None,
                  normalize: dict | None = None, training: bool = True, gamma: float = 0.99,
                  info_keys=(), residual_gate=None, residual_level: str = "action",
-                 residual_smoothing: float = 0.0):
+                 residual_smoothing: float = 0.0, residual_penalty: float = 0.0):
     """SB3 ``VecEnv`` for training or evaluation: native vector env -> (residual) -> adapter ->
     (``VecNormalize`` with ``normalize`` kwargs; ``training=False`` freezes the statistics and
     returns raw rewards). A ``VecMonitor`` records episode returns and lengths."""
@@ -110,7 +113,8 @@ def make_sb3_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *, re
                                           include_estimates=include_estimates,
                                           residual_gate=residual_gate,
                                           residual_level=residual_level,
-                                          residual_smoothing=residual_smoothing), info_keys))
+                                          residual_smoothing=residual_smoothing,
+                                          residual_penalty=residual_penalty), info_keys))
     if seed is not None:
         venv.seed(seed)
     if normalize is not None:

@@ -124,10 +124,7 @@ def _eval_callbacks(cfg: TrainConfig, out: Path, history: list, gamma: float,
         # eval_episodes seeds, flown side by side
         episodes = cfg.eval_episodes if "random" in label else 1
         n = max(1, min(episodes, 8))
-        env = make_sb3_vec(env_id, n, kwargs, residual=cfg.residual, residual_scale=cfg.residual_scale,
-                           include_estimates=cfg.include_estimates, seed=10_000 + cfg.seed,
-                           residual_gate=cfg.residual_gate, residual_level=cfg.residual_level,
-                           residual_smoothing=cfg.residual_smoothing,
+        env = make_sb3_vec(env_id, n, kwargs, **cfg.residual_kwargs(), seed=10_000 + cfg.seed,
                            normalize=cfg.normalize, training=False, gamma=gamma,
                            info_keys=EVAL_INFO_KEYS)
         cbs.append(TrackEvalCallback(
@@ -231,10 +228,7 @@ def _build(cfg: TrainConfig, Algo, kwargs: dict, gamma: float, ckpt, prior: dict
 
     from train.envs import make_sb3_vec
 
-    venv = make_sb3_vec(cfg.env_id, cfg.n_envs, cfg.env_kwargs, residual=cfg.residual,
-                        residual_scale=cfg.residual_scale, include_estimates=cfg.include_estimates,
-                        residual_gate=cfg.residual_gate, residual_level=cfg.residual_level,
-                        residual_smoothing=cfg.residual_smoothing,
+    venv = make_sb3_vec(cfg.env_id, cfg.n_envs, cfg.env_kwargs, **cfg.residual_kwargs(),
                         seed=cfg.seed + (int(prior.get("num_timesteps", 0)) if ckpt else 0),
                         normalize=None, gamma=gamma)
     if cfg.normalize is not None:

@@ -183,6 +183,54 @@ def test_bad_gate_is_rejected(gate):
         ResidualEnv(ToyEnv(), base=ToyPID(), gate=gate)
 
 
+def test_residual_cost_is_paid_on_the_raw_output_even_where_the_gate_is_closed_toy():
+    """``penalty = w``: the reward is the unpenalized one minus ``w |clip(a_res)|^2``, on the
+    learner's output before the gate, so an output that the closed gate hides still costs
+    (that is what keeps it from drifting there); the applied actions are unchanged."""
+    w, gate = 0.3, (4.0, 8.0)
+    plain = ResidualEnv(ToyEnv(), base=ToyPID(), scale=1.0, gate=gate)
+    paid = ResidualEnv(ToyEnv(), base=ToyPID(), scale=1.0, gate=gate, penalty=w)
+    plain.reset(seed=4)
+    paid.reset(seed=4)
+    res = np.array([2.0, -0.5, 0.25, 0.0], np.float32)  # clipped to [1, -0.5, 0.25, 0]
+    cost = w * (1.0 + 0.25 + 0.0625)
+    for _ in range(10):
+        _, r1, *_, i1 = plain.step(res)
+        _, r2, *_, i2 = paid.step(res)
+        np.testing.assert_array_equal(i1["applied_action"], i2["applied_action"])
+        assert r2 == pytest.approx(r1 - cost, abs=1e-12)
+    for env in (plain, paid):  # on the reference: the gate is closed, the residual has no effect
+        toy = env.unwrapped
+        toy.p, toy.v = np.zeros(3), np.zeros(3)
+        env._observe(toy._obs(), False)
+    _, r1, *_, i1 = plain.step(res)
+    _, r2, *_, i2 = paid.step(res)
+    np.testing.assert_array_equal(i2["applied_action"], i2["base_action"])
+    assert r2 == pytest.approx(r1 - cost, abs=1e-12)
+
+
+def test_residual_cost_vector_matches_single_toy():
+    w = 0.2
+    venv = ResidualVectorEnv(_toy_vec(AutoresetMode.SAME_STEP), base=ToyPID(), penalty=w)
+    ref = ResidualVectorEnv(_toy_vec(AutoresetMode.SAME_STEP), base=ToyPID())
+    venv.reset(seed=1)
+    ref.reset(seed=1)
+    res = np.random.default_rng(0).uniform(-1.5, 1.5, (30, N, 4)).astype(np.float32)
+    for k in range(30):
+        _, r1, *_ = ref.step(res[k])
+        _, r2, *_ = venv.step(res[k])
+        want = r1 - w * np.sum(np.clip(res[k].astype(np.float64), -1, 1) ** 2, axis=1)
+        np.testing.assert_allclose(r2, want, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("penalty", [-0.1, np.nan, np.inf, "high"])
+def test_bad_residual_penalty_is_rejected(penalty):
+    with pytest.raises(ValueError, match="penalty"):
+        ResidualEnv(ToyEnv(), base=ToyPID(), penalty=penalty)
+    with pytest.raises(ValueError, match="penalty"):
+        ResidualVectorEnv(_toy_vec(AutoresetMode.SAME_STEP), base=ToyPID(), penalty=penalty)
+
+
 # ---- the quadrotor env ------------------------------------------------------------------------
 def _policies_make():
     import policies
@@ -250,6 +298,26 @@ def test_zero_residual_reproduces_adaptive_vector(env_id):
         np.testing.assert_array_equal(te1 | tr1, te2 | tr2)
         start = te1 | tr1
     assert res.single_observation_space.shape == (50 + 4 + ESTIMATE_DIM,)
+
+
+def test_residual_cost_is_a_reward_term_of_the_quadrotor_env():
+    """With ``penalty`` the vector env's ``info["reward_terms"]`` gains ``residual``
+    (``-w |a_res|^2`` per env) and the terms still sum to the reward."""
+    _policies_make()
+    import quad_env  # noqa: F401
+
+    venv = ResidualVectorEnv(gym.make_vec("quad_env/Helix-v0", num_envs=3,
+                                          vectorization_mode="vector_entry_point"),
+                             "adaptive", scale=[1.0, 1.0, 1.0, 0.5], level="command",
+                             penalty=0.5)
+    venv.reset(seed=0)
+    res = np.array([[0.0, 0.0, 0.0, 0.0], [0.2, 0.0, -0.4, 0.0], [1.0, 1.0, 1.0, 1.0]], np.float32)
+    _, r, _, _, info = venv.step(res)
+    terms = info["reward_terms"]
+    np.testing.assert_allclose(terms["residual"], -0.5 * np.array([0.0, 0.2, 4.0]), rtol=1e-6)
+    assert terms["_residual"].all()  # gymnasium's vector-info mask beside each entry
+    np.testing.assert_allclose(sum(np.asarray(v, np.float64) for k, v in terms.items()
+                                   if not k.startswith("_")), r, rtol=0, atol=1e-5)
 
 
 def test_zero_residual_reproduces_adaptive_single():
