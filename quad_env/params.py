@@ -308,6 +308,27 @@ class QuadrotorParams:
     __hash__ = None  # type: ignore[assignment]
 
 
+#: Airframes by name (the env's ``params="mambo-aero"``, e.g. in a training YAML).
+AIRFRAMES = {
+    "mambo": lambda: QuadrotorParams.mambo(),
+    "mambo-aero": lambda: QuadrotorParams.mambo(aero=True),
+    "crazyflie": lambda: QuadrotorParams.crazyflie(),
+    "crazyflie-aero": lambda: QuadrotorParams.crazyflie(aero=True),
+}
+
+
+def airframe(params) -> "QuadrotorParams":
+    """``params`` itself (a ``QuadrotorParams``) or the airframe ``AIRFRAMES[params]``."""
+    if isinstance(params, QuadrotorParams):
+        return params
+    if isinstance(params, str):
+        if params not in AIRFRAMES:
+            raise ValueError(f"unknown airframe params={params!r}; known: {', '.join(AIRFRAMES)}")
+        return AIRFRAMES[params]()
+    raise ValueError(f"params must be a QuadrotorParams or an airframe name "
+                     f"({', '.join(AIRFRAMES)}), got {params!r}")
+
+
 def fields_equal(a, b) -> bool:
     """Field-by-field equality of two dataclass instances whose fields may hold numpy arrays
     (arrays compared with ``np.array_equal``)."""

@@ -478,6 +478,8 @@ ENV_CONFIG = Record("env_config", [
     Field("t_facc", 1, 'family peak-acceleration cap (m/s^2)'),
     Field("t_fstart", 2, "family start-time range (s): the reference's velocity step"),
     Field("t_fscale", 2, 'family size range (m)'),
+    Field("r_aero", 3, '1: scale the aerodynamic coefficients per episode; the scale range'),
+    Field("r_ev_start", 1, "share of the random events placed at the random track's start"),
 ])
 (CFG_DT, CFG_SUBSTEPS, CFG_ACTION, CFG_MAXSTEPS, CFG_AUTORESET, CFG_MAX_THRUST, CFG_MAX_TORQUE,
  CFG_NMIN, CFG_NMAX, CFG_JNOM, CFG_CTBR_RATE, CFG_CTBR_GAIN, CFG_PRM, CFG_SPIN, CFG_IMU_ON,
@@ -488,7 +490,8 @@ ENV_CONFIG = Record("env_config", [
  CFG_R_EV_JUMP, CFG_R_EV_RAMP, CFG_R_INIT, CFG_TRACK, CFG_T_VMAX, CFG_T_AMAX, CFG_T_P0,
  CFG_T_YAW0, CFG_T_START, CFG_T_EXTENT, CFG_T_OMIN, CFG_T_OMAX, CFG_T_YAWMAX, CFG_T_YAWRATE,
  CFG_T_IMIN, CFG_CODE, CFG_COEF, CFG_NEV, CFG_EV, CFG_PV_K, CFG_PV_DT, CFG_HIST, CFG_PRIV,
- CFG_REPEAT, CFG_EXP_SCALE, CFG_T_FAM, CFG_T_FSPEED, CFG_T_FACC, CFG_T_FSTART, CFG_T_FSCALE) = ENV_CONFIG.offsets()
+ CFG_REPEAT, CFG_EXP_SCALE, CFG_T_FAM, CFG_T_FSPEED, CFG_T_FACC, CFG_T_FSTART, CFG_T_FSCALE,
+ CFG_R_AERO, CFG_R_EV_START) = ENV_CONFIG.offsets()
 
 # codes of the env kernel
 OP_STEP, OP_RESET, OP_OBSERVE, OP_REMEASURE = 0, 1, 2, 3  # what the env kernel does to a vehicle

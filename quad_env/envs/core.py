@@ -25,6 +25,7 @@ from quad_env.envs import task as T
 from quad_env.envs.options import EnvOptions
 from quad_env.envs.registration import RANDOM_TRACK_SCENARIO
 from quad_env.params import QuadrotorParams
+from quad_env.params import airframe as airframe_by_name
 from quad_env.scenarios import Scenario
 from quad_env.sensors import CF_NPARAM, ImuConfig
 from quad_env.threads import PARALLEL_MIN_VEHICLES, run_parallel
@@ -95,9 +96,7 @@ class EnvConfig:
                                  f"{', '.join(scenarios.UNCERTAINTY_KINDS)}")
             sc = sc.with_uncertainty(uncertainty)
         if params is not None:
-            if not isinstance(params, QuadrotorParams):
-                raise ValueError(f"params must be a QuadrotorParams, got {params!r}")
-            sc = sc.replace(params=params)
+            sc = sc.replace(params=airframe_by_name(params))
         if motor_lag is not None:
             sc = sc.replace(motor_time_constant=_num("motor_lag", motor_lag, lo=0.0))
         if len(sc.events) > rec.MAX_EVENTS - 1:
@@ -327,6 +326,10 @@ class EnvConfig:
                 g[rec.CFG_WIND_ON] = 1.0
                 g[rec.CFG_R_WIND_SPEED:rec.CFG_R_WIND_SPEED + 2] = r.wind
                 g[rec.CFG_R_WIND_ALT] = r.wind_altitude
+            g[rec.CFG_R_EV_START] = r.event_at_start
+            if r.aero_scale is not None:
+                g[rec.CFG_R_AERO] = 1.0
+                g[rec.CFG_R_AERO + 1:rec.CFG_R_AERO + 3] = r.aero_scale
         if self.track is not None:
             t = self.track
             g[rec.CFG_TRACK] = 1.0
@@ -568,7 +571,9 @@ class BatchCore:
         """Change reward weights (from the next step on) and/or the track aggressiveness
         ``alpha`` in [0.05, 1] (from the next episode on): the family peak-speed range becomes
         ``(lo, lo + alpha (hi - lo))``, the family acceleration cap and the random smooth
-        ``v_max``/``a_max`` are multiplied by ``alpha`` (1: the configured distribution)."""
+        ``v_max``/``a_max`` are multiplied by ``alpha`` (1: the configured distribution), and
+        so are the upper ends of the randomized wind speed and aerodynamic scale ranges
+        (``randomize={"wind": ..., "aero_scale": ...}``, the same ``lo + alpha (hi - lo)``)."""
         g = self.cfg
         if reward_weights is not None:
             for k, v in reward_weights.items():
@@ -585,6 +590,11 @@ class BatchCore:
             g[rec.CFG_T_FACC] = a * t.family_acceleration
             g[rec.CFG_T_VMAX] = a * t.v_max
             g[rec.CFG_T_AMAX] = a * t.a_max
+            r = self.config.randomization
+            if r is not None and r.wind is not None:
+                g[rec.CFG_R_WIND_SPEED + 1] = r.wind[0] + a * (r.wind[1] - r.wind[0])
+            if r is not None and r.aero_scale is not None:
+                g[rec.CFG_R_AERO + 2] = r.aero_scale[0] + a * (r.aero_scale[1] - r.aero_scale[0])
 
     # ---- action scaling (nominal airframe) ------------------------------------------------
     def measured_rates(self) -> np.ndarray:

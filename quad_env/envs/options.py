@@ -68,7 +68,9 @@ class EnvOptions:
     sim_freq: float = _opt(1000.0, "physics rate (Hz), a multiple of `ctrl_freq`.")
     reward_weights: Mapping[str, float] | None = _opt(None, "dict overriding the default "
                                                       "weights.")
-    params: QuadrotorParams | None = _opt(None, "the airframe (`QuadrotorParams`), default the scenario's "
+    params: QuadrotorParams | str | None = _opt(None, "the airframe (`QuadrotorParams`, or a name of "
+                       "`quad_env.params.AIRFRAMES`: `\"mambo\"`, `\"mambo-aero\"`, "
+                       "`\"crazyflie\"`, `\"crazyflie-aero\"`), default the scenario's "
                        "(Parrot Mambo).")
     max_position_error: float = _opt(10.0, "termination: position error (m).")
     max_velocity_error: float = _opt(20.0, "termination: velocity error (m/s).")

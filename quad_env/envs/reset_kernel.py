@@ -19,13 +19,13 @@ from quad_env.trajectories import CODE_FIGURE8, CODE_HELIX, CODE_RANDOM_SMOOTH, 
 from quad_env.records import (  # the packed layouts (declared once)
     B_J, B_KF, B_KTAU, B_MASS, B_TAU, CFG_CODE, CFG_COEF, CFG_EV, CFG_HIST, CFG_IMU, CFG_INIT_P,
     CFG_INIT_R, CFG_INIT_REF, CFG_INIT_V, CFG_INIT_W, CFG_NEV, CFG_PRM, CFG_RAND, CFG_R_EV_JUMP,
-    CFG_R_EV_P, CFG_R_EV_RAMP, CFG_R_EV_T, CFG_R_INIT, CFG_R_J, CFG_R_JSPREAD, CFG_R_KF,
-    CFG_R_MASS, CFG_R_MIN_TW, CFG_R_TAU, CFG_R_WIND, CFG_R_WIND_ALT, CFG_R_WIND_SPEED, CFG_SPIN,
+    CFG_R_EV_P, CFG_R_EV_RAMP, CFG_R_EV_START, CFG_R_EV_T, CFG_R_INIT, CFG_R_J, CFG_R_JSPREAD, CFG_R_KF,
+    CFG_R_AERO, CFG_R_MASS, CFG_R_MIN_TW, CFG_R_TAU, CFG_R_WIND, CFG_R_WIND_ALT, CFG_R_WIND_SPEED, CFG_SPIN,
     CFG_TRACK, CFG_T_AMAX, CFG_T_EXTENT, CFG_T_FACC, CFG_T_FAM, CFG_T_FSCALE, CFG_T_FSPEED,
     CFG_T_FSTART, CFG_T_IMIN, CFG_T_OMAX, CFG_T_OMIN, CFG_T_P0, CFG_T_START, CFG_T_VMAX,
     CFG_T_YAW0, CFG_T_YAWMAX, CFG_T_YAWRATE, CFG_WIND, CFG_WIND_ON, C_DONE, C_EPISODE, C_KEY,
     C_STEP, EVD, EV_J, EV_KF, EV_KTAU, EV_MASS, EV_RAMP, EV_TAU, EV_TIME, IMU_NPARAM, IMU_NSTATE,
-    MAX_EVENTS, PARAM_DIM, P_AERO, P_G, P_J, P_KF, P_KTAU, P_MASS, P_NMAX, P_TAU, REF_O_POS,
+    MAX_EVENTS, PARAM_DIM, P_AERO, P_CD, P_KFLAP, P_G, P_J, P_KF, P_KTAU, P_MASS, P_NMAX, P_TAU, REF_O_POS,
     STATE_DIM, TRAJ_OUT, TRAJ_PARAMS, WK_DY, WK_M3, WK_REF, WK_TMP, WK_ZERO, XD, X_AERO, X_BASE,
     X_BHAT, X_CODE, X_COEF, X_EV, X_IMU, X_NEV, X_POS, X_PREV, X_PRM, X_RATE, X_RHAT, X_ROT,
     X_ROTOR, X_SAT, X_SF, X_STATE, X_VEL, X_WALK, X_WIND, X_WRENCH,
@@ -116,6 +116,15 @@ def _track_family(key, ep, cfg):
     if u < w0 + w1:
         return 1
     return 2
+
+
+@nb.njit(**_JIT)
+def _track_start_time(key, ep, cfg):
+    """When the episode's random track leaves its start point (s): the velocity step of a
+    family track (the draw of ``_family_track``), the end of a random smooth track's hold."""
+    if _track_family(key, ep, cfg) == 0:
+        return cfg[CFG_T_START]
+    return cfg[CFG_T_FSTART] + _u(key, ep, F_STREAM + 3) * (cfg[CFG_T_FSTART + 1] - cfg[CFG_T_FSTART])
 
 
 @nb.njit(**_JIT)
@@ -218,6 +227,10 @@ def _reset_airframe(x, key, ep, cfg):
         _draw_inertia(key, ep, R0 + 1, cfg, x, b + B_J)
         x[b + B_TAU] = cfg[CFG_R_TAU] + _u(key, ep, R0 + 6) * (cfg[CFG_R_TAU + 1] - cfg[CFG_R_TAU])
         nev += _random_event(x, key, ep, cfg, nev, lo, hi, m_cap)
+        if cfg[CFG_R_AERO] > 0.0:  # one factor on c_D, k_d, k_z, k_h, k_flap (contiguous)
+            sa = cfg[CFG_R_AERO + 1] + _u(key, ep, R0 + 7) * (cfg[CFG_R_AERO + 2] - cfg[CFG_R_AERO + 1])
+            for k in range(P_KFLAP + 1 - P_CD):
+                x[X_PRM + P_CD + k] *= sa
     return nev
 
 
@@ -230,6 +243,8 @@ def _random_event(x, key, ep, cfg, nev, lo, hi, m_cap):
     if nev < MAX_EVENTS and _u(key, ep, E0) <= cfg[CFG_R_EV_P]:
         r = X_EV + nev * EVD
         te = cfg[CFG_R_EV_T] + _u(key, ep, E0 + 1) * (cfg[CFG_R_EV_T + 1] - cfg[CFG_R_EV_T])
+        if cfg[CFG_TRACK] > 0.0 and _u(key, ep, E0 + 9) < cfg[CFG_R_EV_START]:
+            te = _track_start_time(key, ep, cfg)
         x[r + EV_TIME] = te
         if _u(key, ep, E0 + 2) <= cfg[CFG_R_EV_JUMP]:
             x[r + EV_RAMP] = 0.0

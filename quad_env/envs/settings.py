@@ -103,6 +103,11 @@ class Randomization:
         event_time: range of its time (s).
         event_jump_probability: share of those changes that are jumps (the rest are ramps).
         ramp_duration: range of a ramp's duration (s).
+        event_at_start: share of those changes placed at the start of the random track (the
+            velocity step of a helix or figure-8 of the track families, the end of the hold of
+            a random smooth track) instead of at a time in ``event_time``, as the paper's
+            uncertain scenarios do (the 51x inertia jump at the figure-8's 5.6 m/s step); in
+            [0, 1], random tracks (``track_options``) only.
         position_offset, velocity_offset, attitude_offset, body_rate_offset: half-widths of
             uniform perturbations of the initial state per axis (m, m/s, rad of a rotation
             vector applied on the left, rad/s).
@@ -113,6 +118,11 @@ class Randomization:
             (its sinusoid and gusts stay). Wind acts only on airframes with aerodynamic
             coefficients.
         wind_altitude: altitude of that turbulence (m), > 0.
+        aero_scale: None (the airframe's aerodynamic coefficients every episode) or a
+            ``(low, high)`` range (>= 0): per episode one uniform factor on all of them
+            (``c_D``, ``k_d``, ``k_z``, ``k_h``, ``k_flap``; not the ground effect), so that
+            training sees airframes from drag-free (0) to the configured set (1) and beyond.
+            Acts only on airframes with aerodynamic coefficients (``params="mambo-aero"``).
 
     A mid-flight change draws a new mass and inertia from the same ranges.
     """
@@ -127,12 +137,14 @@ class Randomization:
     event_time: tuple = (2.0, 16.0)
     event_jump_probability: float = 0.5
     ramp_duration: tuple = (0.5, 3.0)
+    event_at_start: float = 0.0
     position_offset: float = 0.2
     velocity_offset: float = 0.2
     attitude_offset: float = 0.1
     body_rate_offset: float = 0.2
     wind: tuple | None = None
     wind_altitude: float = 5.0
+    aero_scale: tuple | None = None
 
     def __post_init__(self) -> None:
         s = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen dataclass)
@@ -150,11 +162,14 @@ class Randomization:
         s("event_jump_probability",
           _num("event_jump_probability", self.event_jump_probability, lo=0.0, hi=1.0))
         s("ramp_duration", _interval("ramp_duration", self.ramp_duration))
+        s("event_at_start", _num("event_at_start", self.event_at_start, lo=0.0, hi=1.0))
         for name in ("position_offset", "velocity_offset", "attitude_offset", "body_rate_offset"):
             s(name, _num(name, getattr(self, name), lo=0.0))
         if self.wind is not None:
             s("wind", _interval("wind", self.wind))
         s("wind_altitude", _num("wind_altitude", self.wind_altitude, positive=True))
+        if self.aero_scale is not None:
+            s("aero_scale", _interval("aero_scale", self.aero_scale))
 
     def check_airframe(self, p: QuadrotorParams) -> None:
         """ValueError when the ranges are impossible for airframe ``p``: no drawable mass keeps

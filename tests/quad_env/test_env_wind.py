@@ -112,3 +112,79 @@ def test_ground_effect_lifts_a_vehicle_hovering_near_the_ground():
         _, _, _, _, info = env.step(a)
     assert info["state"]["velocity"][2] < -0.01  # climbing (NED)
     env.close()
+
+
+def test_airframes_by_name():
+    """``params`` takes a name of ``quad_env.params.AIRFRAMES`` (a training YAML cannot build a
+    ``QuadrotorParams``); an unknown name is refused by name."""
+    from quad_env.params import airframe, fields_equal
+
+    assert fields_equal(airframe("mambo-aero"), AERO)
+    assert fields_equal(airframe("crazyflie"), QuadrotorParams.crazyflie())
+    env = gym.make("quad_env/Hover-v0", params="mambo-aero")
+    assert fields_equal(env.unwrapped.config.nominal_params, AERO)
+    env.close()
+    with pytest.raises(ValueError, match="params='mambo-jet'"):
+        gym.make("quad_env/Hover-v0", params="mambo-jet")
+    with pytest.raises(ValueError, match="params"):
+        gym.make("quad_env/Hover-v0", params=3.0)
+
+
+def _aero_rows(venv):
+    from quad_env import records as rec
+
+    X = venv.unwrapped._core.X if hasattr(venv.unwrapped, "_core") else venv._core.X
+    return X[:, rec.X_PRM + rec.P_CD:rec.X_PRM + rec.P_KFLAP + 1].copy()
+
+
+def test_aero_scale_draws_one_factor_per_episode():
+    """``randomize={"aero_scale": (lo, hi)}``: each episode multiplies all seven aerodynamic
+    coefficients of the airframe by one factor in [lo, hi]; (1, 1) is the airframe itself, bit for
+    bit, and (0, 0) removes the aerodynamic force (the ground effect is not scaled)."""
+    from quad_env import records as rec
+    from quad_env.dynamics import pack_params
+
+    nominal = np.zeros(rec.PARAM_DIM)
+    pack_params(AERO, nominal)
+    nominal = nominal[rec.P_CD:rec.P_KFLAP + 1]
+    on = nominal > 0  # the Mambo's estimate has no translational lift or flapping (k_h = k_flap = 0)
+    assert on.sum() == 5
+
+    def vec(scale, n=16):
+        kw = dict(params="mambo-aero", randomize={"event_probability": 0.0, "wind": (3.0, 3.0),
+                                                   **({} if scale is None else {"aero_scale": scale})})
+        return gym.make_vec("quad_env/RandomTrack-v0", num_envs=n,
+                            vectorization_mode="vector_entry_point", **kw)
+
+    v = vec((0.0, 2.0))
+    v.reset(seed=3)
+    rows = _aero_rows(v)
+    np.testing.assert_array_equal(rows[:, ~on], 0.0)
+    factors = rows[:, on] / nominal[on]
+    np.testing.assert_allclose(factors, factors[:, :1] * np.ones(5), rtol=1e-12)  # one factor
+    f = factors[:, 0]
+    assert np.all((f >= 0.0) & (f <= 2.0)) and f.std() > 0.3  # spread over the range
+    v.reset()  # the next episodes draw again
+    assert not np.allclose(_aero_rows(v)[:, 0] / nominal[0], f)
+    v.close()
+
+    a = np.zeros((4, 4), np.float32)
+    one, ref, zero = vec((1.0, 1.0), 4), vec(None, 4), vec((0.0, 0.0), 4)
+    for e in (one, ref, zero):
+        e.reset(seed=5)
+    for _ in range(30):
+        o1, *_, i1 = one.step(a)
+        o2, *_, i2 = ref.step(a)
+        *_, i3 = zero.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        assert np.abs(i2["aero_force"]).max() > 0.0
+        # what is left is the (unscaled) ground effect, 4 m up: (R / 4z)^2 ~ 4e-6 of the thrust
+        np.testing.assert_array_equal(i3["aero_force"][:, :2], 0.0)
+        assert np.abs(i3["aero_force"][:, 2]).max() < 1e-5 * AERO.weight * 4
+
+
+def test_aero_scale_is_validated():
+    with pytest.raises(ValueError, match="aero_scale"):
+        Randomization(aero_scale=(1.0, 0.5))
+    with pytest.raises(ValueError, match="aero_scale"):
+        Randomization(aero_scale=(-0.5, 1.0))

@@ -329,6 +329,30 @@ def test_curriculum_hook_changes_weights_and_aggressiveness():
         venv.unwrapped.set_curriculum(aggressiveness=2.0)
 
 
+def test_aggressiveness_also_scales_the_randomized_wind_and_aerodynamics():
+    """The curriculum's aggressiveness ``a`` puts the upper ends of the wind speed and aero
+    scale ranges at ``lo + a (hi - lo)`` (from the next episode on)."""
+    venv = gym.make_vec("quad_env/RandomTrack-v0", num_envs=64, params="mambo-aero",
+                        track_options={"family_weights": (1.0, 1.0, 1.0)},
+                        randomize={"wind": (1.0, 9.0), "aero_scale": (0.0, 2.0),
+                                   "event_probability": 0.0})
+    core = venv.unwrapped._core
+    venv.unwrapped.set_curriculum(aggressiveness=0.25)
+    g = core.cfg
+    assert g[rec.CFG_R_WIND_SPEED:rec.CFG_R_WIND_SPEED + 2].tolist() == [1.0, 3.0]
+    assert g[rec.CFG_R_AERO + 1:rec.CFG_R_AERO + 3].tolist() == [0.0, 0.5]
+    venv.reset(seed=0)
+    mambo = np.zeros(rec.PARAM_DIM)
+    from quad_env.dynamics import pack_params
+    from quad_env.params import airframe
+
+    pack_params(airframe("mambo-aero"), mambo)
+    scale = core.X[:, rec.X_PRM + rec.P_CD] / mambo[rec.P_CD]
+    assert scale.max() <= 0.5 and scale.max() > 0.3
+    venv.unwrapped.set_curriculum(aggressiveness=1.0)
+    assert g[rec.CFG_R_WIND_SPEED + 1] == 9.0 and g[rec.CFG_R_AERO + 2] == 2.0
+
+
 @pytest.mark.parametrize("kwargs, match", [
     (dict(obs_options={"preview": 3}), "unknown obs option"),
     (dict(obs_options={"preview_steps": -1}), "preview_steps"),
@@ -365,3 +389,41 @@ def test_privileged_wind_is_the_wind_info_reports():
         seen.append(np.linalg.norm(info["wind"]))
         assert not term
     assert min(seen) > 0.5  # gusty: several m/s, so the block is not trivially zero
+
+
+def test_events_at_the_track_start_coincide_with_its_velocity_step():
+    """``randomize={"event_at_start": p}``: a share p of the mid-flight changes happens when the
+    random track leaves its start point (a family track's velocity step, coefficient 3 of its
+    encoding; a random smooth track's ``start_time``), the others in ``event_time``; p = 0 is
+    the previous distribution, bit for bit."""
+    opts = dict(family_weights=(1.0, 1.0, 2.0), family_start_time=(0.5, 3.0), start_time=1.5)
+
+    def events(p):
+        venv = gym.make_vec("quad_env/RandomTrack-v0", num_envs=64, track_options=opts,
+                            randomize={"event_probability": 1.0, "event_at_start": p,
+                                       "event_time": (5.0, 16.0)})
+        venv.reset(seed=7)
+        X = venv.unwrapped._core.X
+        nev = X[:, rec.X_NEV].astype(int)
+        assert np.all(nev == 1)  # the random track scenario has no events of its own
+        te = X[:, rec.X_EV + rec.EV_TIME].copy()
+        code = X[:, rec.X_CODE].astype(int)
+        start = np.where(code == CODE_RANDOM_SMOOTH, 1.5, X[:, rec.X_COEF + 3])
+        rows = X.copy()
+        venv.close()
+        return te, start, code, rows
+
+    te, start, code, _ = events(0.5)
+    at_start = te == start
+    assert 0.3 < at_start.mean() < 0.7
+    assert np.all((te[~at_start] >= 5.0) & (te[~at_start] <= 16.0))
+    assert (code[at_start] != CODE_RANDOM_SMOOTH).any() and (code[at_start] == CODE_RANDOM_SMOOTH).any()
+    te1, start1, *_ = events(1.0)
+    np.testing.assert_array_equal(te1, start1)
+    *_, rows0 = events(0.0)
+    venv = gym.make_vec("quad_env/RandomTrack-v0", num_envs=64, track_options=opts,
+                        randomize={"event_probability": 1.0, "event_time": (5.0, 16.0)})
+    venv.reset(seed=7)
+    np.testing.assert_array_equal(venv.unwrapped._core.X, rows0)
+    with pytest.raises(ValueError, match="event_at_start"):
+        gym.make("quad_env/RandomTrack-v0", randomize={"event_at_start": 1.5})
