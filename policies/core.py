@@ -55,16 +55,16 @@ from policies.laws import (LAW_ADAPTIVE, LAW_LEE, LAW_LEE_ADAPTIVE, LAW_LOGMAP, 
 from policies.laws.base import attitude_errors
 from policies.linalg import JIT, load33
 from policies.position import position_loop
-from policies.records import (GAIN_ATT_THRUST, GAIN_DIM, GAIN_GRAV, GAIN_JNOM, GAIN_LAW,
+from policies.records import (GAIN_ATT_THRUST, GAIN_DIM, GAIN_GRAV, GAIN_JNOM, GAIN_JUMP_ACC, GAIN_LAW,
                               GAIN_MNOM, GAIN_PROJ_THRUST, GAIN_SAT, GAIN_SING, IN_ACC, IN_DIM,
                               IN_FIELDS, IN_JERK, IN_MODE, IN_PERR, IN_R, IN_RATT, IN_SNAP,
                               IN_VERR, IN_W, IN_WATT, IN_WDATT, IN_YAW, M_JHAT, M_R, M_RD,
                               M_RDPREV, N_MATRICES, N_VECTORS, ST_ACTIVE_J, ST_ACTIVE_M,
                               ST_CLAMP_J, ST_CLAMP_M, ST_DIM, ST_HMAX_J, ST_HMAX_M, ST_INIT,
-                              ST_JHAT, ST_MHAT, ST_MODE, ST_RDPREV, ST_RERR, ST_SAT, ST_STEPS,
-                              ST_WDDF, ST_WDF, ST_WERR, ST_WRENCH, ST_XI, V_RERR, V_STATS_J,
+                              ST_JHAT, ST_JUMPS, ST_MHAT, ST_MODE, ST_RDPREV, ST_RERR, ST_SAT, ST_STEPS,
+                              ST_VPREV, ST_WDDF, ST_WDF, ST_WERR, ST_WRENCH, ST_XI, V_RERR, V_STATS_J,
                               V_STATS_M, V_TAU, V_W, V_WDDF, V_WDF, V_WERR, V_XI, V_Z, V_ZERO)
-from policies.saturation import saturation_stage
+from policies.saturation import absorb_reference_jump, saturation_stage
 
 __all__ = [
     "IN_DIM",
@@ -140,7 +140,7 @@ def _load_state(inp, st, V, M):
 
 
 @nb.njit(inline="always", **JIT)
-def _store_state(m_hat, steps, nsat, att_mode, out, nst, V, M):
+def _store_state(inp, m_hat, steps, nsat, jumps, att_mode, out, nst, V, M):
     """Write the new controller state ``nst`` from the workspace and the wrench ``out``."""
     J_hat = M[M_JHAT]
     Rd = M[M_RD]
@@ -175,6 +175,9 @@ def _store_state(m_hat, steps, nsat, att_mode, out, nst, V, M):
     for i in range(6):
         nst[ST_XI + i] = xi[i]
     nst[ST_SAT] = nsat
+    for i in range(3):
+        nst[ST_VPREV + i] = inp[IN_VERR + i]
+    nst[ST_JUMPS] = jumps
 
 
 # --------------------------------------------------------------------------------------------
@@ -188,6 +191,9 @@ def control_one(inp, st, g, dt, out, nst, V, M):
     m_hat = st[ST_MHAT]
     steps = st[ST_STEPS]
     nsat = st[ST_SAT]
+    jumps = st[ST_JUMPS]
+    # the last call flew the position loop: its velocity error is the one to difference
+    prev_position = steps > 0.0 and st[ST_MODE] < 0.5
     initialized = st[ST_INIT] > 0.5
     _load_state(inp, st, V, M)
     att_mode = inp[IN_MODE] > 0.5
@@ -206,13 +212,15 @@ def control_one(inp, st, g, dt, out, nst, V, M):
     attitude_errors(V, M)
     attitude_law(int(g[GAIN_LAW]), g, dt, att_mode, V, M)
     if sat_on and not att_mode:
+        if prev_position and g[GAIN_JUMP_ACC] < math.inf and absorb_reference_jump(inp, g, dt, st, V):
+            jumps += 1.0
         m_hat_new = saturation_stage(inp, g, f, m_hat_new, dt, V, M)
     tau = V[V_TAU]
     out[0] = f
     out[1] = tau[0]
     out[2] = tau[1]
     out[3] = tau[2]
-    _store_state(m_hat_new, steps, nsat, att_mode, out, nst, V, M)
+    _store_state(inp, m_hat_new, steps, nsat, jumps, att_mode, out, nst, V, M)
 
 
 @nb.njit(parallel=True, **JIT)

@@ -273,6 +273,11 @@ class GeometricGains:
             rest of ``thrust_max`` (PX4's ``MPC_THR_XY_MARG``).
         max_tilt_error: tilt governor (rad): the desired thrust axis is kept within this angle
             of the current body z axis (inf: off).
+        absorb_reference_jumps: reference-jump absorption of the saturation-aware mass law
+            (policies/README.md): a change of the velocity error in one control period beyond
+            ``thrust_max / mass_min + g`` (what no thrust can do) goes into the augmented-error
+            filter, so a reference velocity step does not drive ``m_hat`` (needs a finite
+            ``thrust_max``; off: the first extension's law).
         airframe: the model airframe whose allocation and rotor limits give the applied
             thrust of the augmented-error law (None: the commanded thrust is taken as applied).
     """
@@ -303,6 +308,7 @@ class GeometricGains:
     airframe: QuadrotorParams | None = None
     horizontal_thrust_margin: float = 0.0
     max_tilt_error: float = math.inf
+    absorb_reference_jumps: bool = True
     name: str = "custom"
 
     def __post_init__(self) -> None:
@@ -331,6 +337,7 @@ class GeometricGains:
             raise ValueError(f"gravity must be > 0, got {self.gravity!r}")
         set_("gravity", g)
         set_("saturation_aware", bool(self.saturation_aware))
+        set_("absorb_reference_jumps", bool(self.absorb_reference_jumps))
         fmin, fmax = float(self.thrust_min), float(self.thrust_max)
         if not (math.isfinite(fmin) and fmin >= 0):
             raise ValueError(f"thrust_min must be a finite number >= 0, got {self.thrust_min!r}")
@@ -525,6 +532,8 @@ class GeometricGains:
             "horizontal_thrust_margin": float(self.horizontal_thrust_margin),
             "projected_thrust": 1.0 if entry.projected_thrust else 0.0,
             "mass_law": 1.0 if entry.adapts_mass else 0.0,
+            "jump_acceleration": (self.thrust_max / self.ranges.mass_min + self.gravity
+                                  if self.absorb_reference_jumps else math.inf),
         }
         missing = set(GAINS.names) - set(values)
         if missing or len(values) != len(GAINS.names):

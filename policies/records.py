@@ -61,14 +61,17 @@ CONTROLLER_STATE = Record("controller_state", [
     Field("attitude_mode", 1, "attitude-only flag of the last call"),
     Field("xi", 6, "saturation-aware stage: augmented-error filter [xi_p (m), xi_v (m/s)]"),
     Field("bound_active_count", 1, "steps with the thrust-vector bound active"),
+    Field("v_err_prev", 3, "velocity error v - p_ref_dot of the last call (m/s): reference-jump "
+          "absorption"),
+    Field("jump_count", 1, "calls at which a reference jump was absorbed into xi_v"),
 ])
 (ST_MHAT, ST_JHAT, ST_RDPREV, ST_WDF, ST_WDDF, ST_INIT, ST_RERR, ST_WRENCH, ST_CLAMP_M,
  ST_CLAMP_J, ST_ACTIVE_M, ST_ACTIVE_J, ST_HMAX_M, ST_HMAX_J, ST_STEPS, ST_WERR, ST_MODE, ST_XI,
- ST_SAT) = CONTROLLER_STATE.offsets(
+ ST_SAT, ST_VPREV, ST_JUMPS) = CONTROLLER_STATE.offsets(
     "m_hat", "J_hat", "R_d", "w_d_filtered", "w_d_dot_filtered", "initialized", "r_err", "wrench",
     "clamp_count_mass", "clamp_count_inertia", "projection_active_mass",
     "projection_active_inertia", "h_max_mass", "h_max_inertia", "steps", "w_err",
-    "attitude_mode", "xi", "bound_active_count")
+    "attitude_mode", "xi", "bound_active_count", "v_err_prev", "jump_count")
 ST_DIM = CONTROLLER_STATE.size
 
 # ==============================================================================================
@@ -118,13 +121,15 @@ GAINS = Record("gains", [
     Field("horizontal_thrust_margin", 1, "horizontal thrust kept before the vertical part (N)"),
     Field("projected_thrust", 1, "1: [16]'s thrust -m_nom a . R e3 on the nominal model"),
     Field("mass_law", 1, "1: the mass adaptation runs (with gamma_m != 0)"),
+    Field("jump_acceleration", 1, "reference-jump absorption: the largest |dv/dt| the vehicle "
+          "can have, thrust_max / mass_min + g (m/s^2; inf: off)"),
 ])
 (GAIN_LAW, GAIN_KP, GAIN_KV, GAIN_PX, GAIN_PV, GAIN_KR, GAIN_KW, GAIN_C, GAIN_GM, GAIN_GJ,
  GAIN_MNOM, GAIN_JNOM, GAIN_MC, GAIN_MR, GAIN_MEPS, GAIN_JC, GAIN_JR, GAIN_JEPS, GAIN_TC, GAIN_TR,
  GAIN_TEPS, GAIN_GRAV, GAIN_TAU_W, GAIN_TAU_WD, GAIN_WDD_CAP, GAIN_ANALYTIC, GAIN_ATT_THRUST,
  GAIN_SING, GAIN_ADAPT_ATT, GAIN_SAT, GAIN_FMIN, GAIN_FMAX, GAIN_TANTILT, GAIN_XPHI, GAIN_XGAM,
  GAIN_XDT, GAIN_AINV, GAIN_RFMIN, GAIN_RFMAX, GAIN_RMAX, GAIN_XYMARG, GAIN_PROJ_THRUST,
- GAIN_MASS_LAW) = GAINS.offsets(
+ GAIN_MASS_LAW, GAIN_JUMP_ACC) = GAINS.offsets(
     "law", "K_p", "K_v", "position_gain", "velocity_gain", "K_r", "K_w", "c", "gamma_m",
     "gamma_J", "nominal_mass", "nominal_inertia", "mass_ball_centre", "mass_ball_radius",
     "mass_ball_eps", "inertia_ball_centres", "inertia_ball_radii", "inertia_ball_eps",
@@ -133,7 +138,7 @@ GAINS = Record("gains", [
     "singular_threshold", "adapt_inertia_in_attitude_mode", "saturation_aware", "thrust_min",
     "thrust_max", "tan_max_tilt", "xi_transition", "xi_input", "xi_dt",
     "model_allocation_inverse", "rotor_thrust_min", "rotor_thrust_max", "max_tilt_error",
-    "horizontal_thrust_margin", "projected_thrust", "mass_law")
+    "horizontal_thrust_margin", "projected_thrust", "mass_law", "jump_acceleration")
 GAIN_DIM = GAINS.size
 
 # ==============================================================================================

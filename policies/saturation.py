@@ -20,11 +20,36 @@ import numba as nb
 from policies.adaptation import mass_law
 from policies.allocation import _thrust_interval
 from policies.linalg import JIT, mv
-from policies.records import (GAIN_AINV, GAIN_GM, GAIN_KP, GAIN_KV, GAIN_MASS_LAW, GAIN_MNOM,
-                              GAIN_PROJ_THRUST, GAIN_RFMAX, GAIN_RFMIN, GAIN_XDT, GAIN_XGAM,
-                              GAIN_XPHI, M_R, V_AC, V_TAU, V_XI, allocate_vectors)
+from policies.records import (GAIN_AINV, GAIN_GM, GAIN_JUMP_ACC, GAIN_KP, GAIN_KV, GAIN_MASS_LAW,
+                              GAIN_MNOM, GAIN_PROJ_THRUST, GAIN_RFMAX, GAIN_RFMIN, GAIN_XDT,
+                              GAIN_XGAM, GAIN_XPHI, IN_ACC, IN_VERR, M_R, ST_VPREV, V_AC, V_TAU, V_XI,
+                              allocate_vectors)
 
-__all__ = ["saturation_stage"]
+__all__ = ["saturation_stage", "absorb_reference_jump"]
+
+
+@nb.njit(inline="always", **JIT)
+def absorb_reference_jump(inp, g, dt, st, V):
+    """Reference-jump absorption (policies/README.md): the change of the velocity error
+    ``v - p_ref_dot`` since the last call (``st[ST_VPREV]``), less the smooth reference's own
+    part ``-p_ref_ddot dt``, is the vehicle's ``a dt`` unless the reference jumped; the part of
+    it beyond what any thrust can do in ``dt`` (``g[GAIN_JUMP_ACC] dt``) is a jump of the
+    reference (a velocity step), not a model error: it is added to ``xi_v``, so that the
+    augmented error ``eps_v`` of the mass law stays continuous across it. Returns True when it
+    absorbed one."""
+    lim = g[GAIN_JUMP_ACC] * dt
+    d0 = inp[IN_VERR] - st[ST_VPREV] + inp[IN_ACC] * dt
+    d1 = inp[IN_VERR + 1] - st[ST_VPREV + 1] + inp[IN_ACC + 1] * dt
+    d2 = inp[IN_VERR + 2] - st[ST_VPREV + 2] + inp[IN_ACC + 2] * dt
+    n = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if not n > lim:
+        return False
+    s = 1.0 - lim / n
+    xi = V[V_XI:V_XI + 2].reshape(6)
+    xi[3] += s * d0
+    xi[4] += s * d1
+    xi[5] += s * d2
+    return True
 
 _A_APP, _DELTA_A, _XI_NEXT, _XI_NEXT_2, _KP_XIP, _KV_XIV = allocate_vectors(
     "saturation_stage", "a_app", "delta_a", "xi_next", "xi_next_2", "K_p_xi_p", "K_v_xi_v")

@@ -327,3 +327,69 @@ def test_paper_law_exactly_when_the_stage_is_off():
     f1, t1, s1 = core.controller_step(inp, core.initial_state(n, G1), G1, 0.005)
     assert np.array_equal(f0, f1) and np.array_equal(t0, t1)
     assert np.all(s0[:, core.ST_XI:core.ST_XI + 6] == 0) and np.all(s0[:, core.ST_SAT] == 0)
+
+
+def _velocity_step(v_step, t_step):
+    """At rest at 4 m altitude, then (from ``t_step`` on) a reference moving along x at
+    ``v_step`` m/s: the position is continuous, the velocity jumps (the figure-8's start)."""
+    def ref(t):
+        s = max(t - t_step, 0.0)
+        return (np.array([v_step * s, 0.0, -4.0]),
+                np.array([v_step if t >= t_step else 0.0, 0.0, 0.0]), np.zeros(3))
+    return ref
+
+
+def _augmented_lyapunov(g, out, m):
+    v_err = out["v_err_obs"] + np.einsum("ij,...j->...i", g.K_p, out["p_err"])
+    ep = out["p_err"] - out["xi"][..., :3]
+    ev = v_err - out["xi"][..., 3:]
+    return 0.5 * np.sum(ep**2, -1) + 0.5 * np.sum(ev**2, -1) + (m - out["m_hat"])**2 / (
+        2.0 * g.gamma_m * m)
+
+
+def test_reference_jump_absorption_keeps_the_augmented_lyapunov_function_nonincreasing():
+    """A 5 m/s reference velocity step (no thrust can follow it in one period): with the
+    absorption the jump goes into xi_v, eps stays continuous and V_a stays non-increasing
+    through the step and the saturated catch-up (Theorem 1's argument with the jump treated as
+    an input the vehicle could not apply); without it V_a jumps up by |5 m/s|^2 / 2 at the
+    step (the windup's source: that jump is what the mass law then learns from). The vehicle
+    (0.08 kg, estimated at 0.063 kg) starts 3.7 m off the reference, as in the test above."""
+    m = 0.08
+    dt = 0.0005
+    p0 = np.array([[-3.0, 2.0, -5.0]])
+    g = _sat_gains()
+    out = _saturated_translation_loop(g.pack(core.LAW_ADAPTIVE, dt), m, p0, 4.0, dt, 0.8,
+                                      ref=_velocity_step(5.0, 0.5))
+    # the sample at the step itself pairs the jumped error with the xi of the call before (the
+    # call at that sample absorbs the jump): V_a is compared across it
+    k = int(np.flatnonzero(out["t"] >= 0.5 - 1e-12)[0])
+    V = np.delete(_augmented_lyapunov(g, out, m), k, axis=0)
+    assert out["bound_active"][0] > 200  # the catch-up saturates
+    assert worst_increase(V) <= TOL
+    off = g.replace(absorb_reference_jumps=False)
+    out0 = _saturated_translation_loop(off.pack(core.LAW_ADAPTIVE, dt), m, p0, 4.0, dt, 0.8,
+                                       ref=_velocity_step(5.0, 0.5))
+    V0 = np.delete(_augmented_lyapunov(off, out0, m), k, axis=0)
+    assert np.max(np.diff(V0[:, 0])) > 0.5 * 0.5 * 5.0**2
+
+
+def test_no_mass_windup_after_the_figure8_velocity_step():
+    """The paper's figure-8 under J (the 51x inertia jump at the 5.6 m/s reference step, no
+    mass change): m_hat stays within 20 % of the true mass after the first second of the
+    saturated catch-up (11-20 s). The step is absorbed once. Without the absorption m_hat winds
+    down to its projection bound (about half the mass): the test can fail."""
+    from quad_env import scenarios
+
+    sc = scenarios.get("figure8-nominal").with_uncertainty("J")
+    win = None
+    dev = {}
+    for absorb in (True, False):
+        r = fly(sc, "adaptive", duration=20.0,
+                gains=GeometricGains.for_airframe(sc.params, absorb_reference_jumps=absorb))
+        win = (r["t"] >= 11.0) & (r["t"] < 20.0)
+        assert r["final_state"][0][core.ST_SAT] > 0 and not r["diverged"][0]
+        dev[absorb] = np.max(np.abs(r["m_hat"][win, 0] / r["true_mass"][win, 0] - 1.0))
+        if absorb:
+            assert r["final_state"][0][core.ST_JUMPS] == 1
+    assert dev[True] < 0.2, f"m_hat off by {dev[True]:.0%}"
+    assert dev[False] > 0.4, f"without absorption m_hat off by only {dev[False]:.0%}"
