@@ -117,7 +117,7 @@ train:
 # From scratch: collective thrust + body rates (ctbr) at 50 Hz decisions (action_repeat 4 over
 # the 200 Hz control period / 1 kHz physics), bounded tracking reward exp(-|e_p|/0.5 m), episode
 # end at 1 m of tracking error.
-quad_env/RandomTrack-v0:scratch-ctbr50:
+quad_env/RandomTrack-v0:scratch-ctbr50: &scratch_ctbr50
   n_envs: 1024
   n_timesteps: !!float 3e7
   policy: AsymmetricMlpPolicy
@@ -162,7 +162,7 @@ quad_env/RandomTrack-v0:scratch-ctbr50:
 # acceleration, as the first pilot's exploring residual made it, but not under the filtered
 # noise). Rewards: the MSE-aligned squared error plus
 # the bounded term; episodes end at 3 m of error (the base's transients stay inside).
-quad_env/RandomTrack-v0:residual-command:
+quad_env/RandomTrack-v0:residual-command: &residual_command
   n_envs: 1024
   n_timesteps: !!float 3e7
   policy: AsymmetricMlpPolicy
@@ -195,3 +195,41 @@ quad_env/RandomTrack-v0:residual-command:
   ent_coef: 0.0
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[128, 128]), log_std_init=-1.5, zero_action_init=True)"
+
+# The residual of the second round (issue 14), against the first round's measured failures
+# (docs/LEARNING.md), on the base with reference-jump absorption (policies/README.md: the first
+# base wound m_hat down to its bound in the figure-8's transient, after which a constant
+# 0.6 m/s^2 on its reference acceleration crashed it; with the absorption it flies the same
+# within 1 %):
+# - the residual cost -0.1 |a_res|^2 of the raw output (policies/residual.py, "Residual cost"):
+#   where the gate is closed the residual has no effect on the return, the policy gradient there
+#   is noise, and the first models' output random-walked to a constant (0.13, 0.31, -0.47, 0) on
+#   the nominal helix's reference, 1.4 m/s^2 once the gate opened, with which the vehicle ran
+#   away from the reference (0.68 m^2 against the base's 0.0023);
+# - half of the mid-flight mass/inertia changes at the track's velocity step
+#   (randomize.event_at_start; the paper's uncertain scenarios put the 51x inertia jump there).
+quad_env/RandomTrack-v0:residual-cost:
+  <<: *residual_command
+  residual_penalty: 0.1
+  env_kwargs:
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 3.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 1.0, position: 0.5, position_exp: 1.0, position_squared: 1.0, velocity: 0.1, smoothness: 0.05, termination: 100.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 1.0, event_at_start: 0.5}
+
+# The same in wind: the Mambo's aerodynamics with a per-episode scale (0: none, as on the
+# paper's tracks) and a random wind of 0-8 m/s mean with Dryden turbulence (the first models
+# never saw wind), both ramped with the curriculum's aggressiveness (0.5 -> 1).
+quad_env/RandomTrack-v0:residual-wind:
+  <<: *residual_command
+  residual_penalty: 0.1
+  env_kwargs:
+    params: mambo-aero
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 3.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 1.0, position: 0.5, position_exp: 1.0, position_squared: 1.0, velocity: 0.1, smoothness: 0.05, termination: 100.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 1.0, event_at_start: 0.5, aero_scale: [0.0, 1.5], wind: [0.0, 8.0]}
