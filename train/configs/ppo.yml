@@ -208,7 +208,7 @@ quad_env/RandomTrack-v0:residual-command: &residual_command
 #   away from the reference (0.68 m^2 against the base's 0.0023);
 # - half of the mid-flight mass/inertia changes at the track's velocity step
 #   (randomize.event_at_start; the paper's uncertain scenarios put the 51x inertia jump there).
-quad_env/RandomTrack-v0:residual-cost:
+quad_env/RandomTrack-v0:residual-cost: &residual_cost
   <<: *residual_command
   residual_penalty: 0.1
   env_kwargs:
@@ -233,3 +233,28 @@ quad_env/RandomTrack-v0:residual-wind:
     reward_weights: {alive: 1.0, position: 0.5, position_exp: 1.0, position_squared: 1.0, velocity: 0.1, smoothness: 0.05, termination: 100.0}
     track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
     randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 1.0, event_at_start: 0.5, aero_scale: [0.0, 1.5], wind: [0.0, 8.0]}
+
+# residual-cost with the track aggressiveness capped at 0.75 (peak speeds up to 6.25 m/s, the
+# figure-8's 6.3; accelerations up to 6 m/s^2): both residual-cost seeds (and both first-round
+# residuals, and the first-round scratch models) were at or near their base until the
+# curriculum reached full aggressiveness at 10M steps and degraded from 11-12M on, crashing the
+# base on figure8-uncertain and helix-uncertain, where it does not crash alone.
+quad_env/RandomTrack-v0:residual-capped:
+  <<: *residual_cost
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.5, 0.75]}
+
+# residual-cost with episodes ending at 10 m of error instead of 3 (the env's default), the
+# termination cost 100 as before. At 3 m the training distribution's velocity steps (up to 8 m/s)
+# end most of the base's own episodes in their catch-up (the base alone peaks at 3.4 m on the
+# paper's figure-8): the mean training return rose from -730 to +1400 while the residual learned
+# to keep every catch-up inside 3 m, and from 11-12M steps on that residual crashed the base on
+# figure8-uncertain and helix-uncertain (residual-cost and residual-capped alike).
+quad_env/RandomTrack-v0:residual-wide:
+  <<: *residual_cost
+  env_kwargs:
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 10.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 1.0, position: 0.5, position_exp: 1.0, position_squared: 1.0, velocity: 0.1, smoothness: 0.05, termination: 100.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 1.0, event_at_start: 0.5}

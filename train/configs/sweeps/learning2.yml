@@ -1,4 +1,4 @@
-# Issue 14, second round: 3 training seeds of `residual-cost` (train/configs/ppo.yml: the first
+# Issue 14, second round, first sweep (two of its three trials run; docs/LEARNING.md): 3 training seeds of `residual-cost` (train/configs/ppo.yml: the first
 # round's command-level residual with the residual cost and the velocity-step events, on the
 # base with reference-jump absorption; docs/LEARNING.md), 25 minutes of wall clock per model,
 # one CPU per trial (on a 2-core machine: two rounds, 50 minutes).
