@@ -103,35 +103,36 @@ def _predict_one(obs, idx, st, nst, g, dt, o, inp, wr, nr, V, M, act, mw):
             act[1 + k] = _clip1((wdb + o[OUT_KATT + k] * nst[ST_RERR + k]) / o[OUT_RATE + k])
 
 
-@nb.njit(**_JIT)
-def _first_bad_row(obs, st):
-    for i in range(obs.shape[0]):
-        for k in range(obs.shape[1]):
-            if not math.isfinite(obs[i, k]):
-                return i
-        for k in range(st.shape[1]):
-            if not math.isfinite(st[i, k]):
-                return i
-    return -1
+@nb.njit(inline="always", **_JIT)
+def _row_bad(obs, st):
+    """True when the observation row or the state row has a non-finite entry."""
+    for k in range(obs.shape[0]):
+        if not math.isfinite(obs[k]):
+            return True
+    for k in range(st.shape[0]):
+        if not math.isfinite(st[k]):
+            return True
+    return False
 
 
+# Each row is checked right before it is computed, inside the parallel loop (the separate
+# serial pass over the batch that came first took 0.26 ms of a 3.4 ms call at N = 4096 on two
+# threads). A bad row stops its block; the caller raises for the first one and discards the
+# outputs.
 @nb.njit(**_JIT)
 def _predict_serial(obs, idx, st, nst, g, dt, o, act, inp, wr, nr, V, M, mw):
-    bad = _first_bad_row(obs, st)
-    if bad >= 0:
-        return bad
     for i in range(obs.shape[0]):
+        if _row_bad(obs[i], st[i]):
+            return i
         _predict_one(obs[i], idx, st[i], nst[i], g, dt, o, inp, wr, nr, V, M, act[i], mw)
     return -1
 
 
 @nb.njit(parallel=True, **_JIT)
 def _predict_parallel(obs, idx, st, nst, g, dt, o, act):
-    bad = _first_bad_row(obs, st)
-    if bad >= 0:
-        return bad
     n = obs.shape[0]
     nblocks = min(n, 64)
+    first_bad = np.full(nblocks, n)
     for b in nb.prange(nblocks):
         inp = np.empty(IN_DIM)
         wr = np.empty(4)
@@ -142,8 +143,12 @@ def _predict_parallel(obs, idx, st, nst, g, dt, o, act):
         lo = b * n // nblocks
         hi = (b + 1) * n // nblocks
         for i in range(lo, hi):
+            if _row_bad(obs[i], st[i]):
+                first_bad[b] = i
+                break
             _predict_one(obs[i], idx, st[i], nst[i], g, dt, o, inp, wr, nr, V, M, act[i], mw)
-    return -1
+    bad = first_bad.min()
+    return bad if bad < n else -1
 
 
 def _layout_indices(layout) -> tuple[np.ndarray, int]:

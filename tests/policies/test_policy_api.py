@@ -112,6 +112,24 @@ def test_bad_input_raises(bad):
             pol.predict(obs, st, episode_start=np.array([True, False, True]))
 
 
+@pytest.mark.parametrize("n", [3, core.PARALLEL_MIN_VEHICLES + 5])
+def test_non_finite_rows_are_named_serial_and_parallel(n):
+    """The first non-finite observation or state row is named, whether the batch is flown by the
+    serial or the parallel kernel (which checks each row inside its blocks)."""
+    pol = policies.AdaptiveGeometricPolicy()
+    obs = hover_obs(n)
+    _, st = pol.predict(obs)
+    bad = obs.copy()
+    bad[n - 1, 2] = np.nan
+    bad[1, 7] = np.inf
+    with pytest.raises(ValueError, match="non-finite observation in row 1"):
+        pol.predict(bad, st)
+    bst = st.copy()
+    bst[n - 2, core.ST_MHAT] = np.nan
+    with pytest.raises(ValueError, match=f"non-finite state in row {n - 2}"):
+        pol.predict(obs, bst)
+
+
 def test_ctbr_needs_rates():
     with pytest.raises(ValueError, match="ctbr_max_rates"):
         policies.AdaptiveGeometricPolicy(action_type="ctbr")
