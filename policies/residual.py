@@ -77,6 +77,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
+from quad_env import validate
 from quad_env.records import OBS_DIM as _OBS_DIM
 from quad_env.records import OBS_LAYOUT as _OBS_LAYOUT
 
@@ -220,9 +221,7 @@ class _Residual:
     def _setup(self, base: Any, scale, act_dim: int, include_estimates: bool, nominal,
                gate=None, level: str = "action", smoothing: float = 0.0,
                ctrl_dt: float | None = None, obs_layout=None) -> None:
-        sm = float(smoothing) if isinstance(smoothing, (int, float, np.floating)) else np.nan
-        if not (np.isfinite(sm) and sm >= 0.0):
-            raise ValueError(f"smoothing must be a time constant >= 0 (s), got {smoothing!r}")
+        sm = validate.number("smoothing (a time constant, s)", smoothing, nonnegative=True)
         if sm > 0.0 and level != "command":
             raise ValueError("smoothing applies to the command-level residual only")
         if sm > 0.0 and not (ctrl_dt and ctrl_dt > 0):
@@ -381,29 +380,35 @@ class _Residual:
         return np.clip(base_action + res.astype(dtype), -1.0, 1.0).astype(dtype, copy=False)
 
 
-def _penalty_weight(penalty) -> float:
-    w = float(penalty) if isinstance(penalty, (int, float, np.floating)) else np.nan
-    if not (np.isfinite(w) and w >= 0.0):
-        raise ValueError(f"penalty must be a finite weight >= 0, got {penalty!r}")
-    return w
+class _Charged:
+    """The training wrappers' residual cost (module docstring, "Residual cost")."""
+
+    def _set_penalty(self, penalty) -> None:
+        self.penalty = validate.number("penalty", penalty, nonnegative=True)
+
+    def _charge(self, rewards, residual: np.ndarray, info: dict, vector: bool):
+        """``rewards - w |clip(a_res)|^2`` per row and ``info`` with the signed term in its
+        ``reward_terms`` (a new dict; the vector env's ``_residual`` mask beside it); both
+        unchanged when ``w = 0``."""
+        if self.penalty == 0.0:
+            return rewards, info
+        r = np.clip(np.asarray(residual, dtype=np.float64), -1.0, 1.0)
+        cost = self.penalty * np.einsum("ij,ij->i", r, r)
+        if vector:
+            rewards = np.asarray(rewards) - cost.astype(np.asarray(rewards).dtype)
+        else:
+            cost = float(cost[0])
+            rewards = rewards - cost
+        if "reward_terms" in info:
+            info = dict(info)
+            terms = {**info["reward_terms"], "residual": -cost}
+            if vector:
+                terms["_residual"] = np.ones(np.shape(cost), dtype=bool)
+            info["reward_terms"] = terms
+        return rewards, info
 
 
-def _residual_cost(weight: float, residual: np.ndarray) -> np.ndarray:
-    """``weight |clip(a_res, -1, 1)|^2`` per row (the residual cost, module docstring)."""
-    r = np.clip(np.asarray(residual, dtype=np.float64), -1.0, 1.0)
-    return weight * np.einsum("ij,ij->i", r, r)
-
-
-def _with_residual_term(terms, cost):
-    """``info["reward_terms"]`` with the signed residual term added (a new dict; with the
-    vector env's ``_key`` masks, the term's mask too)."""
-    out = {**terms, "residual": -cost}
-    if "_alive" in terms:
-        out["_residual"] = np.ones(np.shape(cost), dtype=bool)
-    return out
-
-
-class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
+class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual, _Charged):
     """Single-env residual wrapper: action ``a_res`` in ``[-1, 1]^4``, applied action
     ``clip(base(obs) + scale * a_res, -1, 1)``; observation ``[obs, base_action(, estimates)]``.
 
@@ -429,7 +434,7 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
                                                  include_estimates=include_estimates, gate=gate,
                                                  level=level, smoothing=smoothing,
                                                  penalty=penalty)
-        self.penalty = _penalty_weight(penalty)
+        self._set_penalty(penalty)
         gym.Wrapper.__init__(self, env)
         space = _action_box(env.action_space)
         self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env),
@@ -461,12 +466,8 @@ class ResidualEnv(gym.Wrapper, gym.utils.RecordConstructorArgs, _Residual):
             applied = self._apply(self._base_action, res, self._gate_now)
             base_action = self._base_action[0]
         obs, reward, terminated, truncated, info = self.env.step(applied[0])
+        reward, info = self._charge(reward, res, info, vector=False)
         info = dict(info)
-        if self.penalty > 0.0:
-            cost = float(_residual_cost(self.penalty, res)[0])
-            reward = reward - cost
-            if "reward_terms" in info:
-                info["reward_terms"] = _with_residual_term(info["reward_terms"], cost)
         info["base_action"] = base_action
         info["residual_action"] = np.asarray(action, dtype=np.float32)
         info["applied_action"] = applied[0]
@@ -483,7 +484,7 @@ def _autoreset_mode(env) -> gym.vector.AutoresetMode:
     return mode
 
 
-class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
+class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual, _Charged):
     """Vector-env residual wrapper (one base controller batched over all sub-envs).
 
     Works in every autoreset mode of the wrapped env (``metadata["autoreset_mode"]``):
@@ -497,7 +498,7 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
     def __init__(self, env: gym.vector.VectorEnv, base: Any = "adaptive", scale=DEFAULT_SCALE,
                  include_estimates: bool = False, gate=None, level: str = "action",
                  smoothing: float = 0.0, penalty: float = 0.0) -> None:
-        self.penalty = _penalty_weight(penalty)
+        self._set_penalty(penalty)
         gym.vector.VectorWrapper.__init__(self, env)
         space = _action_box(env.single_action_space)
         self._setup(make_base(base, env), scale, space.shape[0], include_estimates, _nominal(env),
@@ -535,12 +536,7 @@ class ResidualVectorEnv(gym.vector.VectorWrapper, _Residual):
             applied = self._apply(self._base_action, res, self._gate_now)
         obs, rewards, terminations, truncations, infos = self.env.step(applied)
         obs = np.asarray(obs)
-        if self.penalty > 0.0:
-            cost = _residual_cost(self.penalty, res)
-            rewards = np.asarray(rewards) - cost.astype(np.asarray(rewards).dtype)
-            if "reward_terms" in infos:
-                infos = dict(infos)
-                infos["reward_terms"] = _with_residual_term(infos["reward_terms"], cost)
+        rewards, infos = self._charge(rewards, res, infos, vector=True)
         done = np.logical_or(terminations, truncations)
         if self._mode == gym.vector.AutoresetMode.SAME_STEP:
             if np.any(done) and "final_obs" in infos:
