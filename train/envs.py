@@ -39,13 +39,11 @@ def _held_episode_length(spec, kwargs: dict) -> dict:
 
 
 def make_gym_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *,
-                 residual: str | Any | None = None, residual_scale=0.1,
-                 include_estimates: bool = False, autoreset_mode=SAME_STEP,
-                 residual_gate=None, residual_level: str = "action",
-                 residual_smoothing: float = 0.0,
-                 residual_penalty: float = 0.0) -> gym.vector.VectorEnv:
+                 residual: str | Any | None = None, autoreset_mode=SAME_STEP,
+                 **residual_options) -> gym.vector.VectorEnv:
     """The natively batched vector env (SAME_STEP autoreset by default), with the residual
-    wrapper when ``residual`` names a base controller."""
+    wrapper when ``residual`` names a base controller (``residual_options``: see
+    ``_residual_wrapper_kwargs``)."""
     register_envs(env_id)
     spec = gym.spec(env_id)
     kwargs = _held_episode_length(spec, dict(env_kwargs or {}))
@@ -58,27 +56,28 @@ def make_gym_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *,
     if residual is not None:
         from policies.residual import ResidualVectorEnv
 
-        env = ResidualVectorEnv(env, base=residual, scale=residual_scale,
-                                include_estimates=include_estimates, gate=residual_gate,
-                                level=residual_level, smoothing=residual_smoothing,
-                                penalty=residual_penalty)
+        env = ResidualVectorEnv(env, base=residual, **_residual_wrapper_kwargs(residual_options))
     return env
 
 
+def _residual_wrapper_kwargs(options: dict) -> dict:
+    """The residual wrapper's keyword arguments from the training keys that name them
+    (``residual_scale`` -> ``scale``, ..., ``include_estimates`` as it is; the keys of
+    ``TrainConfig.residual_kwargs``); the wrapper's own defaults fill the rest and its
+    signature refuses unknown keys."""
+    return {k if k == "include_estimates" else k.removeprefix("residual_"): v
+            for k, v in options.items()}
+
+
 def make_single(env_id: str, env_kwargs: dict | None = None, *, residual=None,
-                residual_scale=0.1, include_estimates: bool = False,
-                residual_gate=None, residual_level: str = "action",
-                residual_smoothing: float = 0.0, residual_penalty: float = 0.0) -> gym.Env:
+                **residual_options) -> gym.Env:
     """One env through ``gym.make`` (with the residual wrapper when asked)."""
     register_envs(env_id)
     env = gym.make(env_id, **_held_episode_length(gym.spec(env_id), dict(env_kwargs or {})))
     if residual is not None:
         from policies.residual import ResidualEnv
 
-        env = ResidualEnv(env, base=residual, scale=residual_scale,
-                          include_estimates=include_estimates, gate=residual_gate,
-                          level=residual_level, smoothing=residual_smoothing,
-                          penalty=residual_penalty)
+        env = ResidualEnv(env, base=residual, **_residual_wrapper_kwargs(residual_options))
     return env
 
 
@@ -99,22 +98,15 @@ EVAL_INFO_KEYS = ("position_error", "time", "applied_wrench")
 
 
 def make_sb3_vec(env_id: str, n_envs: int, env_kwargs: dict | None = None, *, residual=None,
-                 residual_scale=0.1, include_estimates: bool = False, seed: int | None = None,
-                 normalize: dict | None = None, training: bool = True, gamma: float = 0.99,
-                 info_keys=(), residual_gate=None, residual_level: str = "action",
-                 residual_smoothing: float = 0.0, residual_penalty: float = 0.0):
+                 seed: int | None = None, normalize: dict | None = None, training: bool = True,
+                 gamma: float = 0.99, info_keys=(), **residual_options):
     """SB3 ``VecEnv`` for training or evaluation: native vector env -> (residual) -> adapter ->
     (``VecNormalize`` with ``normalize`` kwargs; ``training=False`` freezes the statistics and
     returns raw rewards). A ``VecMonitor`` records episode returns and lengths."""
     from stable_baselines3.common.vec_env import VecMonitor
 
     venv = VecMonitor(to_sb3(make_gym_vec(env_id, n_envs, env_kwargs, residual=residual,
-                                          residual_scale=residual_scale,
-                                          include_estimates=include_estimates,
-                                          residual_gate=residual_gate,
-                                          residual_level=residual_level,
-                                          residual_smoothing=residual_smoothing,
-                                          residual_penalty=residual_penalty), info_keys))
+                                          **residual_options), info_keys))
     if seed is not None:
         venv.seed(seed)
     if normalize is not None:
