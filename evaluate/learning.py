@@ -65,9 +65,11 @@ def _policy_names(groups: dict[str, list[str]]) -> dict[str, str]:
     return {f"{g}-{k}": d for g, ds in groups.items() for k, d in enumerate(ds)}
 
 
-def _sweep_rows(run_dir: str | None, name: str, episodes: int, seed: int) -> list[dict] | None:
+def _sweep_rows(run_dir: str | None, name: str, episodes: int, seed: int,
+                best: bool = False) -> list[dict] | None:
     """The rows of a sweep trial's own final evaluation (``sweep_result.json``) when it flew
-    every cell with this protocol (episodes, seed, full length, final model), renamed ``name``."""
+    every cell with this protocol (episodes, seed, full length, the final model or with
+    ``best`` its best/ one), renamed ``name``."""
     if run_dir is None or not (Path(run_dir) / "sweep_result.json").exists():
         return None
     import yaml
@@ -75,7 +77,7 @@ def _sweep_rows(run_dir: str | None, name: str, episodes: int, seed: int) -> lis
     sweep_file = Path(run_dir).parents[1] / "sweep.yml"
     ev = (yaml.safe_load(sweep_file.read_text(encoding="utf-8")) or {}).get("evaluate", {}) \
         if sweep_file.exists() else None
-    if ev is None or ev.get("duration") is not None or ev.get("best"):
+    if ev is None or ev.get("duration") is not None or bool(ev.get("best")) != best:
         return None
     rows = json.loads((Path(run_dir) / "sweep_result.json").read_text(encoding="utf-8")).get("evaluation", [])
     cells = {(r["track"], r["condition"]): r for r in rows
@@ -86,21 +88,22 @@ def _sweep_rows(run_dir: str | None, name: str, episodes: int, seed: int) -> lis
 
 
 def _rows_for(name: str, factories: dict, out: Path, episodes: int, seed: int, fresh: bool,
-              run_dir: str | None = None) -> list[dict]:
+              run_dir: str | None = None, best: bool = False) -> list[dict]:
     from quad_env.atomic import write_json
 
     path = out / "rows" / f"{name}.json"
     if path.exists() and not fresh:
         saved = json.loads(path.read_text(encoding="utf-8"))
-        if saved.get("episodes") == episodes and saved.get("seed") == seed:
+        if saved.get("episodes") == episodes and saved.get("seed") == seed \
+                and bool(saved.get("best")) == best:
             print(f"[learning] {name}: rows from {path}")
             return saved["rows"]
-    rows = None if fresh else _sweep_rows(run_dir, name, episodes, seed)
+    rows = None if fresh else _sweep_rows(run_dir, name, episodes, seed, best)
     if rows is not None:
         print(f"[learning] {name}: rows from its sweep trial's evaluation ({run_dir}/sweep_result.json)")
     else:
         rows = run_compare({name: factories[name]}, list(TRACKS), list(CONDITIONS), episodes, seed)
-    write_json(path, {"episodes": episodes, "seed": seed, "rows": rows})
+    write_json(path, {"episodes": episodes, "seed": seed, "best": best, "rows": rows})
     return rows
 
 
@@ -249,6 +252,9 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=10, help="evaluation seeds per cell (default 10)")
     p.add_argument("--seed", type=int, default=0, help="first evaluation seed")
     p.add_argument("--fresh", action="store_true", help="evaluate again the policies already in --out/rows")
+    p.add_argument("--best", action="store_true",
+                   help="fly each run's best/ model (chosen during training on its first eval track: "
+                        "the held-out validation set in the entries that have one) instead of its final one")
     return p
 
 
@@ -265,6 +271,10 @@ def main(args: argparse.Namespace) -> int:
         if not (Path(d) / "policy.safetensors").exists():
             fail(prog, f"argument --run: {d} has no policy.safetensors")
         groups.setdefault(g, []).append(d)
+    if args.best:
+        for d in (d for ds in groups.values() for d in ds):
+            if not (Path(d) / "best" / "policy.safetensors").exists():
+                fail(prog, f"argument --best: {d} has no best/policy.safetensors")
     if not groups:
         fail(prog, "nothing to evaluate: pass --sweep DIR (with finished trials) or --run GROUP=DIR")
     if args.episodes < 1:
@@ -272,11 +282,13 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out)
     t0 = time.perf_counter()
     runs = _policy_names(groups)
-    factories = _policy_factories([BASE], runs)
+    flown = {n: d + (":best" if args.best else "") for n, d in runs.items()}
+    factories = _policy_factories([BASE], flown)
     rows: list[dict] = []
     for k, name in enumerate([BASE, *runs]):
         print(f"[learning] {k + 1}/{len(runs) + 1}: {name}" + (f" ({runs[name]})" if name in runs else ""))
-        rows += _rows_for(name, factories, out, args.episodes, args.seed, args.fresh, runs.get(name))
+        rows += _rows_for(name, factories, out, args.episodes, args.seed, args.fresh, runs.get(name),
+                          best=args.best and name in runs)
     summary = summarize_groups(rows, groups)
     crit = criteria(summary)
     write_json(out / "learning.json", {"groups": groups, "episodes": args.episodes, "seed": args.seed,

@@ -111,10 +111,13 @@ class TrackEvalCallback(EvalCallback):
     """SB3's ``EvalCallback`` on one paper track, also computing the tracking metrics (position
     MSE per axis over ``t >= t_start``, crash rate) from the step infos and logging them as
     ``eval/<label>/pos_mse`` etc. With ``best_dir`` set, the model (+ VecNormalize statistics)
-    with the lowest mean position MSE (crashed episodes count as infinite) is saved there."""
+    with the lowest mean position MSE (a crashed episode counts as ``crash_mse``, default
+    infinite) is saved there. With ``eval_seed``, the eval env is reseeded before every
+    evaluation, so that each one flies the same episodes (same draws, same sensor noise)."""
 
     def __init__(self, eval_env, label: str, t_start: float = 0.0, best_dir: str | Path | None = None,
-                 history: list | None = None, policy_meta: dict | None = None, **kwargs) -> None:
+                 history: list | None = None, policy_meta: dict | None = None,
+                 eval_seed: int | None = None, crash_mse: float = math.inf, **kwargs) -> None:
         kwargs.setdefault("best_model_save_path", None)
         self.policy_meta = policy_meta
         super().__init__(eval_env, **kwargs)
@@ -122,6 +125,8 @@ class TrackEvalCallback(EvalCallback):
         self.t_start = t_start
         self.best_dir = Path(best_dir) if best_dir else None
         self.best_mse = math.inf
+        self.eval_seed = eval_seed
+        self.crash_mse = float(crash_mse)
         self.history = history if history is not None else []
         self._metrics: EpisodeMetrics | None = None
         self._t0 = time.monotonic()
@@ -145,13 +150,15 @@ class TrackEvalCallback(EvalCallback):
         evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
         if evaluating:
             self._metrics = None
+            if self.eval_seed is not None:
+                self.eval_env.seed(self.eval_seed)
         cont = super()._on_step()
         if evaluating and self._metrics is not None:
             r = self._metrics.result()
             used = self._metrics.done
             crashed = r["crashed"][used]
             mse = r["mse"][used]
-            per_ep = np.where(crashed, np.inf, mse.sum(axis=1))
+            per_ep = np.where(crashed, self.crash_mse, mse.sum(axis=1))
             ok = ~crashed
             mean_axes = np.nanmean(mse[ok], axis=0) if ok.any() else np.full(3, np.nan)
             row = {

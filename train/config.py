@@ -50,7 +50,7 @@ META_KEYS = (
     "n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eval_env_kwargs",
     "residual_scale", "include_estimates", "residual_gate", "residual_level",
     "residual_smoothing", "residual_penalty", "curriculum",
-    "eval_freq", "eval_tracks", "checkpoint_freq",
+    "eval_freq", "eval_tracks", "checkpoint_freq", "validation_episodes",
     "frame_stack", "callback", "env_wrapper", "vec_env_wrapper", "normalize_kwargs",
 )
 
@@ -96,9 +96,12 @@ class TrainConfig:
     residual_smoothing: float = 0.0  # s: low-pass time constant of a command-level residual
     residual_penalty: float = 0.0  # weight w of the reward's residual cost -w |a_res|^2 (training only)
     curriculum: dict | None = None  # train.callbacks.CurriculumCallback schedule (None: off)
+    # paper tracks (train.tracks.track) or "validation" (the training distribution on held-out
+    # seeds); best/ is chosen on the first
     eval_tracks: list = field(default_factory=lambda: ["figure8-uncertain"])
     eval_freq: int = 200_000  # env steps (all envs together) between evaluations; 0 = never
     eval_episodes: int = 4  # episodes (seeds) on the randomized eval tracks; 1 on the others
+    validation_episodes: int = 32  # episodes of the "validation" eval track (train.run._eval_spec)
     checkpoint_freq: int = 100_000  # env steps between checkpoints (K)
     max_wall_time: float | None = None  # seconds; stop (and save) when exceeded
     progress_bar: bool = True
@@ -277,7 +280,7 @@ def build_config(*, algo: str, env_id: str, residual: str | None = None,
         cfg.curriculum = dict(hp.pop("curriculum") or {}) or None
     if "eval_tracks" in hp:
         cfg.eval_tracks = list(hp.pop("eval_tracks"))
-    for k in ("eval_freq", "checkpoint_freq"):
+    for k in ("eval_freq", "checkpoint_freq", "validation_episodes"):
         if k in hp:
             setattr(cfg, k, int(float(hp.pop(k))))
     for k in META_KEYS:

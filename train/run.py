@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import platform
 import sys
@@ -107,29 +108,58 @@ def _versions() -> dict:
             "numpy": numpy.__version__, "cpus": os.cpu_count(), "torch_threads": torch.get_num_threads()}
 
 
+#: ``eval_tracks`` entry of the held-out validation set (``_eval_spec``)
+VALIDATION = "validation"
+
+
+def _eval_spec(cfg: TrainConfig, spec) -> tuple[str, str, dict, float, int, float]:
+    """``(label, env_id, kwargs, t_start, episodes, crash_mse)`` of one ``eval_tracks`` entry.
+
+    ``"validation"``: the training env and distribution (``env_kwargs``, at the env's full
+    aggressiveness, whatever the curriculum does to the training envs) on
+    ``validation_episodes`` seeds of their own (``20_000 + seed + i``: neither the training envs'
+    nor the other evaluations'), the same episodes at every evaluation; a crashed episode scores
+    ``max_position_error^2`` (a run that stayed at the termination bound), so that a model is
+    still ranked where the base itself crashes on some draws. Selecting ``best/`` on it keeps the
+    paper's tracks out of training. The paper's tracks (``train.tracks.track``): one episode,
+    ``eval_episodes`` on the randomized ones; a crash there scores infinity.
+    """
+    if spec == VALIDATION:
+        from quad_env.envs.options import EnvOptions
+
+        kwargs = dict(cfg.env_kwargs)
+        bound = float(kwargs.get("max_position_error", EnvOptions.max_position_error))
+        return (VALIDATION, cfg.env_id, kwargs, 0.0, cfg.validation_episodes, bound * bound)
+    from train.tracks import track
+
+    label, env_id, kwargs, t_start = track(spec) if not isinstance(spec, dict) else (
+        spec["label"], spec["env_id"], spec.get("kwargs", {}), float(spec.get("t_start", 0.0)))
+    # nominal tracks are deterministic (one episode says it all); randomized ones get
+    # eval_episodes seeds, flown side by side
+    episodes = cfg.eval_episodes if "random" in label else 1
+    return label, env_id, kwargs, t_start, episodes, math.inf
+
+
 def _eval_callbacks(cfg: TrainConfig, out: Path, history: list, gamma: float,
                     pmeta: dict | None = None) -> list:
     from train.callbacks import TrackEvalCallback
     from train.envs import EVAL_INFO_KEYS, make_sb3_vec
-    from train.tracks import track
 
     cbs = []
     if cfg.eval_freq <= 0 or not cfg.eval_tracks:
         return cbs
     for j, spec in enumerate(cfg.eval_tracks):
-        label, env_id, kwargs, t_start = track(spec) if not isinstance(spec, dict) else (
-            spec["label"], spec["env_id"], spec.get("kwargs", {}), float(spec.get("t_start", 0.0)))
+        label, env_id, kwargs, t_start, episodes, crash_mse = _eval_spec(cfg, spec)
         kwargs = {**kwargs, **cfg.policy_env_kwargs()}
-        # nominal tracks are deterministic (one episode says it all); randomized ones get
-        # eval_episodes seeds, flown side by side
-        episodes = cfg.eval_episodes if "random" in label else 1
-        n = max(1, min(episodes, 8))
-        env = make_sb3_vec(env_id, n, kwargs, **cfg.residual_kwargs(), seed=10_000 + cfg.seed,
+        n = max(1, min(episodes, 8 if label != VALIDATION else 64))
+        seed = (20_000 if label == VALIDATION else 10_000) + cfg.seed
+        env = make_sb3_vec(env_id, n, kwargs, **cfg.residual_kwargs(), seed=seed,
                            normalize=cfg.normalize, training=False, gamma=gamma,
                            info_keys=EVAL_INFO_KEYS)
         cbs.append(TrackEvalCallback(
             env, label=label, t_start=t_start, best_dir=out / "best" if j == 0 else None,
-            history=history, n_eval_episodes=episodes, policy_meta=pmeta,
+            history=history, n_eval_episodes=episodes, policy_meta=pmeta, eval_seed=seed,
+            crash_mse=crash_mse,
             eval_freq=max(1, cfg.eval_freq // cfg.n_envs), log_path=str(out / "eval" / label),
             deterministic=True, verbose=cfg.verbose, warn=False))
     return cbs

@@ -93,6 +93,38 @@ def test_missing_hyperparameters_name_the_keys(tmp_path):
 
 
 # ---- quadrotor env end to end ------------------------------------------------------------------
+def _validation_run(tmp_path, name, env_kwargs):
+    cfg = build_config(algo="ppo", env_id="quad_env/RandomTrack-v0", overrides={
+        **QUAD_SMALL, "out": str(tmp_path / name), "timesteps": 3072, "eval_freq": 1024,
+        "eval_tracks": ["validation", "hover"], "validation_episodes": 3,
+        "env_kwargs": {"max_episode_steps": 120, **env_kwargs}})
+    cfg.normalize = None  # the eval env's statistics would follow the training env's
+    cfg.hyperparams = {**cfg.hyperparams, "learning_rate": 0.0}  # the model stays the same
+    s = train(cfg)
+    rows = [r for r in s["history"] if r["track"] == "validation"]
+    return tmp_path / name, rows
+
+
+def test_validation_flies_the_same_held_out_episodes_at_every_evaluation_and_selects_best(tmp_path):
+    _quad_ready()
+    out, rows = _validation_run(tmp_path, "val", {})
+    assert len(rows) == 3
+    # an unchanged model on the same episodes (draws and sensor noise): the same score
+    assert len({r["pos_mse"] for r in rows}) == 1 and np.isfinite(rows[0]["pos_mse"])
+    # best/ is chosen on the first eval track, the validation set
+    best = json.loads((out / "best" / "state.json").read_text())
+    assert best["track"] == "validation" and best["pos_mse"] == rows[0]["pos_mse"]
+
+
+def test_a_crash_on_the_validation_set_scores_the_termination_bound_squared(tmp_path):
+    _quad_ready()
+    # at 1 mm of allowed error every validation episode ends early (a crash) ...
+    _, rows = _validation_run(tmp_path, "crash", {"max_position_error": 1e-3})
+    assert rows and all(r["crash_rate"] == 1.0 for r in rows)
+    # ... and scores 1e-6 m^2, finite, so that models are still ranked
+    assert all(r["pos_mse"] == pytest.approx(1e-6) for r in rows)
+
+
 def test_ppo_end_to_end_vector_env(tmp_path):
     _quad_ready()
     from policies.pretrained import load_run

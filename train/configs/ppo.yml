@@ -258,3 +258,22 @@ quad_env/RandomTrack-v0:residual-wide:
     reward_weights: {alive: 1.0, position: 0.5, position_exp: 1.0, position_squared: 1.0, velocity: 0.1, smoothness: 0.05, termination: 100.0}
     track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
     randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 1.0, event_at_start: 0.5}
+
+# Third round (issue 14): residual-wide with its checkpoint chosen on a held-out validation set
+# (the "validation" eval track: the training distribution at full aggressiveness on 32 seeds of
+# its own, the same episodes at every evaluation; train.run._eval_spec), never on a paper
+# track. Both second-round residual-wide seeds were at or near the base for 10-22M steps and
+# then degraded; the final model is what the sweep shipped. Here best/ is the model to ship.
+# figure8-uncertain is flown beside it only to draw the curve (it selects nothing).
+quad_env/RandomTrack-v0:residual-validated:
+  <<: *residual_cost
+  env_kwargs:
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 10.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 1.0, position: 0.5, position_exp: 1.0, position_squared: 1.0, velocity: 0.1, smoothness: 0.05, termination: 100.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 1.0, event_at_start: 0.5}
+  eval_tracks: [validation, figure8-uncertain]
+  validation_episodes: 32
+  eval_freq: !!float 2e6
