@@ -127,7 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-freq", type=nonnegative_int, default=None,
                    help="evaluate every N env steps, 0 to disable (default: config, else 200000)")
     p.add_argument("--eval-tracks", default=None,
-                   help="comma-separated tracks, e.g. figure8-uncertain,helix-uncertain")
+                   help="comma-separated tracks, e.g. validation,figure8-uncertain (\"validation\": "
+                        "the training distribution on held-out seeds); best/ is chosen on the first")
     p.add_argument("--eval-episodes", type=positive_int, default=None,
                    help="episodes (seeds) per randomized evaluation track (default 4; 1 on the others)")
     p.add_argument("--max-wall-time", type=positive_float, default=None,
@@ -168,10 +169,10 @@ def _check_tracks(specs: list, flag: str = "--eval-tracks") -> None:
     from train.tracks import CONDITIONS, TRACKS
 
     for spec in specs:
-        if isinstance(spec, dict):
+        if isinstance(spec, dict) or spec == "validation":
             continue
         name, _, cond = str(spec).partition("-")
-        valid = [t for t in TRACKS] + [f"{t}-{c}" for t in TRACKS for c in CONDITIONS if c != "nominal"
+        valid = ["validation"] + [t for t in TRACKS] + [f"{t}-{c}" for t in TRACKS for c in CONDITIONS if c != "nominal"
                                        and not (t == "flip" and c != "nominal")]
         if name not in TRACKS or (cond and cond not in CONDITIONS) or (name == "flip" and cond not in ("", "nominal")):
             fail(PROG, choice_message(flag, spec, valid, "track"))

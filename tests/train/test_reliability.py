@@ -165,6 +165,7 @@ TRAIN_ERRORS = [
     (["--residual", "adaptve"], "--residual", "did you mean 'adaptive'"),
     (["--eval-tracks", "helx-uncertain"], "--eval-tracks", "did you mean 'helix-uncertain'"),
     (["--eval-tracks", "flip-uncertain"], "--eval-tracks", "choose from"),
+    (["--eval-tracks", "validaton"], "--eval-tracks", "did you mean 'validation'"),
     (["--timesteps", "-5"], "--timesteps", ">= 1"),
     (["--timesteps", "0"], "--timesteps", ">= 1"),
     (["--algo", "ppp"], "--algo", "did you mean 'ppo'"),
@@ -181,6 +182,12 @@ TRAIN_ERRORS = [
      "drop --residual"),
     (["--entry", "quad_env/RandomTrack-v0:nope"], "--entry", "no hyperparameters"),
 ]
+
+
+def test_the_validation_set_is_a_known_eval_track():
+    from train.__main__ import _check_tracks
+
+    _check_tracks(["validation", "figure8-uncertain"])  # no SystemExit
 
 
 @pytest.mark.parametrize("argv,flag,text", TRAIN_ERRORS, ids=[" ".join(a) for a, _, _ in TRAIN_ERRORS])
