@@ -265,7 +265,7 @@ quad_env/RandomTrack-v0:residual-wide:
 # track. Both second-round residual-wide seeds were at or near the base for 10-22M steps and
 # then degraded; the final model is what the sweep shipped. Here best/ is the model to ship.
 # figure8-uncertain is flown beside it only to draw the curve (it selects nothing).
-quad_env/RandomTrack-v0:residual-validated:
+quad_env/RandomTrack-v0:residual-validated: &residual_validated
   <<: *residual_cost
   env_kwargs:
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
@@ -277,3 +277,16 @@ quad_env/RandomTrack-v0:residual-validated:
   eval_tracks: [validation, figure8-uncertain]
   validation_episodes: 32
   eval_freq: !!float 2e6
+
+# Third-round pilots against the drift that the validation set shows in residual-validated
+# (both seeds at their best at 4-8M steps, then worse on the validation set itself, i.e. on the
+# training distribution at full aggressiveness, with approx_kl 1e-4..4e-4 and clip fraction 0
+# per update: many small steps that add up): four times the samples per update (262k, as
+# SimpleFlight), or a five times smaller step.
+quad_env/RandomTrack-v0:residual-big-batch:
+  <<: *residual_validated
+  n_steps: 256
+  batch_size: 65536
+quad_env/RandomTrack-v0:residual-slow:
+  <<: *residual_validated
+  learning_rate: !!float 2e-5
