@@ -265,6 +265,33 @@ class EnvConfig:
         if self.imu is not None:
             g[rec.CFG_IMU_ON] = 1.0
             g[rec.CFG_IMU:rec.CFG_IMU + rec.IMU_NPARAM] = self.imu.pack(self.ctrl_dt)
+        self._pack_estimator(g)
+        g[rec.CFG_W:rec.CFG_W + rec.N_TERMS] = [self.reward_weights[k] for k in rec.REWARD_TERMS]
+        g[rec.CFG_MAX_PERR] = self.max_position_error
+        g[rec.CFG_MAX_VERR] = self.max_velocity_error
+        g[rec.CFG_MAX_RATE] = self.max_body_rate
+        if self.ground_altitude is not None:
+            g[rec.CFG_GROUND_ON] = 1.0
+            g[rec.CFG_GROUND_Z] = -self.ground_altitude
+        g[rec.CFG_LOW:rec.CFG_LOW + rec.OBS_DIM] = self.obs_low[:rec.OBS_DIM].astype(np.float64)
+        g[rec.CFG_HIGH:rec.CFG_HIGH + rec.OBS_DIM] = self.obs_high[:rec.OBS_DIM].astype(np.float64)
+        sc = self.scenario
+        g[rec.CFG_INIT_P:rec.CFG_INIT_P + 3] = sc.initial_position
+        g[rec.CFG_INIT_V:rec.CFG_INIT_V + 3] = sc.initial_velocity
+        g[rec.CFG_INIT_R:rec.CFG_INIT_R + 9] = np.asarray(sc.initial_rotation).ravel()
+        g[rec.CFG_INIT_W:rec.CFG_INIT_W + 3] = sc.initial_body_rates
+        g[rec.CFG_INIT_REF] = 1.0 if self.start_at_reference else 0.0
+        self.wind.pack(self.ctrl_dt, g[rec.CFG_WIND:rec.CFG_WIND + rec.WIND_DIM])
+        g[rec.CFG_WIND_ON] = 0.0 if self.wind.is_calm else 1.0
+        self._pack_randomization(g)
+        self._pack_reference(g)
+        rows = g[rec.CFG_EV:rec.CFG_EV + rec.MAX_EVENTS * rec.EVD].reshape(rec.MAX_EVENTS, rec.EVD)
+        g[rec.CFG_NEV], _ = airframe.pack_events(sc.events, rows)
+        return g
+
+    def _pack_estimator(self, g: np.ndarray) -> None:
+        """The attitude estimator's block of ``cfg`` (``estimator``; nothing for the truth)."""
+        p = self.nominal_params
         if self.estimator == "complementary":
             from quad_env.sensors import (CF_ACCEL_GAIN, CF_ACCEL_GATE, CF_BIAS_GAIN,
                                           CF_BIAS_LIMIT, CF_DT, CF_GRAVITY, CF_HEADING_GAIN)
@@ -289,23 +316,9 @@ class EnvConfig:
             cf[CF_BIAS_LIMIT] = 0.5
             g[rec.CFG_EST] = 2.0
             g[rec.CFG_CF:rec.CFG_CF + CF_NPARAM] = cf
-        g[rec.CFG_W:rec.CFG_W + rec.N_TERMS] = [self.reward_weights[k] for k in rec.REWARD_TERMS]
-        g[rec.CFG_MAX_PERR] = self.max_position_error
-        g[rec.CFG_MAX_VERR] = self.max_velocity_error
-        g[rec.CFG_MAX_RATE] = self.max_body_rate
-        if self.ground_altitude is not None:
-            g[rec.CFG_GROUND_ON] = 1.0
-            g[rec.CFG_GROUND_Z] = -self.ground_altitude
-        g[rec.CFG_LOW:rec.CFG_LOW + rec.OBS_DIM] = self.obs_low[:rec.OBS_DIM].astype(np.float64)
-        g[rec.CFG_HIGH:rec.CFG_HIGH + rec.OBS_DIM] = self.obs_high[:rec.OBS_DIM].astype(np.float64)
-        sc = self.scenario
-        g[rec.CFG_INIT_P:rec.CFG_INIT_P + 3] = sc.initial_position
-        g[rec.CFG_INIT_V:rec.CFG_INIT_V + 3] = sc.initial_velocity
-        g[rec.CFG_INIT_R:rec.CFG_INIT_R + 9] = np.asarray(sc.initial_rotation).ravel()
-        g[rec.CFG_INIT_W:rec.CFG_INIT_W + 3] = sc.initial_body_rates
-        g[rec.CFG_INIT_REF] = 1.0 if self.start_at_reference else 0.0
-        self.wind.pack(self.ctrl_dt, g[rec.CFG_WIND:rec.CFG_WIND + rec.WIND_DIM])
-        g[rec.CFG_WIND_ON] = 0.0 if self.wind.is_calm else 1.0
+
+    def _pack_randomization(self, g: np.ndarray) -> None:
+        """The per-episode randomization's block of ``cfg`` (nothing without ``randomize``)."""
         r = self.randomization
         if r is not None:
             g[rec.CFG_RAND] = 1.0
@@ -330,6 +343,10 @@ class EnvConfig:
             if r.aero_scale is not None:
                 g[rec.CFG_R_AERO] = 1.0
                 g[rec.CFG_R_AERO + 1:rec.CFG_R_AERO + 3] = r.aero_scale
+
+    def _pack_reference(self, g: np.ndarray) -> None:
+        """The reference's block of ``cfg``: the random-track generator's options, or the fixed
+        trajectory's code and coefficients."""
         if self.track is not None:
             t = self.track
             g[rec.CFG_TRACK] = 1.0
@@ -353,9 +370,6 @@ class EnvConfig:
             code, coeffs = self.trajectory.encode()
             g[rec.CFG_CODE] = code
             g[rec.CFG_COEF:rec.CFG_COEF + rec.TRAJ_PARAMS] = coeffs
-        rows = g[rec.CFG_EV:rec.CFG_EV + rec.MAX_EVENTS * rec.EVD].reshape(rec.MAX_EVENTS, rec.EVD)
-        g[rec.CFG_NEV], _ = airframe.pack_events(sc.events, rows)
-        return g
 
 
 def warn_late_events(config: "EnvConfig", max_episode_steps: int | None,
