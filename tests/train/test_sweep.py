@@ -443,3 +443,12 @@ def test_the_shipped_models_come_from_a_shipped_sweep_and_their_command_is_that_
     assert _config_differences(seen["cfg"], cfg) == []
     assert cfg.max_wall_time == seen["cfg"].max_wall_time == 1800
     assert meta["seed"] == cfg.seed == 0
+
+
+@pytest.mark.parametrize("best, says", [(False, "final model"), (True, "best/ (chosen during training) model")])
+def test_the_summary_says_which_model_of_each_trial_was_flown(best, says):
+    from train.sweep.summary import format_summary_markdown
+
+    md = format_summary_markdown("s", [{"key": "t0", "status": "done", "metrics": {}}], [],
+                                  {"best": best})
+    assert f"Each trial's {says} flown on" in md

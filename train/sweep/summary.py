@@ -106,7 +106,8 @@ def format_summary_markdown(name: str, trials: list[dict], summary: list[dict], 
     n_done = sum(t["status"] == "done" for t in trials)
     duration = "" if ev["duration"] is None else f" ({ev['duration']} s episodes)"
     lines = [f"# Sweep {name}", "",
-             f"{len(trials)} trials ({n_done} done) in {len(summary)} configurations. Each trial's final "
+             f"{len(trials)} trials ({n_done} done) in {len(summary)} configurations. Each trial's "
+             f"{'best/ (chosen during training)' if ev['best'] else 'final'} "
              f"model flown on {ev['episodes']} evaluation seeds per track and condition"
              f"{duration}"
              f" (python -m evaluate compare's metrics: position MSE summed over the axes, m^2, over "
