@@ -45,18 +45,19 @@ CONDITIONS = ("nominal", "uncertain", "randomized", "wind", "wind-storm")
 
 def runs_of_sweep(folder: str | Path) -> dict[str, list[str]]:
     """group -> run folders of a ``train sweep`` folder's trials (``scratch``: no residual,
-    ``residual``: a residual), each sorted by its seed; only trials whose run has a final
+    ``residual``: a residual, as the run's own ``config.yml`` says, whether the sweep set it in
+    its ``base`` or per trial), each sorted by its seed; only trials whose run has a final
     ``policy.safetensors``."""
-    from train.sweep.trial import flat_params
+    from train.run import read_config
 
     groups: dict[str, list[tuple[int, str]]] = {}
     for d in sorted((Path(folder) / "runs").glob("*")):
         info = d / "sweep_trial.json"
         if not info.exists() or not (d / "policy.safetensors").exists():
             continue
-        flat = flat_params(json.loads(info.read_text(encoding="utf-8"))["params"])
-        group = "residual" if flat.get("residual") else "scratch"
-        groups.setdefault(group, []).append((int(flat.get("seed", 0)), str(d)))
+        cfg = read_config(d)
+        group = "residual" if cfg.residual else "scratch"
+        groups.setdefault(group, []).append((int(cfg.seed), str(d)))
     return {g: [d for _s, d in sorted(v)] for g, v in sorted(groups.items())}
 
 

@@ -66,18 +66,25 @@ def test_a_residual_that_crashes_where_the_base_does_not_fails_the_crash_criteri
 
 
 def test_runs_of_a_sweep_are_grouped_by_residual_and_ordered_by_seed(tmp_path):
-    for seed, residual in ((2, None), (0, None), (1, "adaptive")):
+    from train.config import TrainConfig
+    from train.run import write_config
+
+    # the residual as the run's config has it: set per trial (a variant) or in the sweep's base
+    # (trial params hold only the seed, as in learning5)
+    for seed, residual, in_params in ((2, None, False), (0, None, False), (1, "adaptive", True),
+                                      (3, "adaptive", False)):
         d = tmp_path / "runs" / f"t{seed}{residual}"
         d.mkdir(parents=True)
-        variant = {"entry": "k", **({"residual": residual} if residual else {})}
+        variant = {"entry": "k", **({"residual": residual} if in_params else {})}
         (d / "sweep_trial.json").write_text(json.dumps({"params": {"variant": variant, "seed": seed}}))
         (d / "policy.safetensors").write_bytes(b"")
+        write_config(TrainConfig(residual=residual, seed=seed, out=str(d)), d)
     (tmp_path / "runs" / "unfinished").mkdir()
     (tmp_path / "runs" / "unfinished" / "sweep_trial.json").write_text(json.dumps({"params": {"seed": 5}}))
     g = runs_of_sweep(tmp_path)
     assert list(g) == ["residual", "scratch"]
     assert [p.rsplit("/", 1)[1] for p in g["scratch"]] == ["t0None", "t2None"]
-    assert len(g["residual"]) == 1
+    assert [p.rsplit("/", 1)[1] for p in g["residual"]] == ["t1adaptive", "t3adaptive"]
 
 
 def test_a_sweep_trials_own_evaluation_is_reused_only_when_it_is_the_same_protocol(tmp_path):
