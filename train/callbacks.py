@@ -189,6 +189,33 @@ class TrackEvalCallback(EvalCallback):
         return cont
 
 
+class FreezeNormalizationCallback(BaseCallback):
+    """Stops the training env's ``VecNormalize`` statistics (observation mean/variance and the
+    return variance) from updating once ``num_timesteps >= steps`` (the YAML key
+    ``normalize_freeze``). Normalization is still applied with the frozen statistics, and the
+    evaluation envs keep copying them. While they move, the same network maps the same
+    observation to a different action; a residual that has learned little can drift that way
+    alone. A resumed run past ``steps`` is frozen at its first step."""
+
+    def __init__(self, steps: int, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if not steps > 0:
+            raise ValueError(f"normalize_freeze must be > 0 env steps, got {steps!r}")
+        self.steps = int(steps)
+        self.frozen = False
+
+    def _on_step(self) -> bool:
+        if not self.frozen and self.num_timesteps >= self.steps:
+            vn = self.model.get_vec_normalize_env()
+            if vn is not None:
+                vn.training = False
+                if self.verbose:
+                    print(f"[train] normalization statistics frozen at {self.num_timesteps} steps",
+                          flush=True)
+            self.frozen = True
+        return True
+
+
 class CurriculumCallback(BaseCallback):
     """A linear curriculum on the track aggressiveness and the reward weights of the training
     env (``QuadrotorVectorEnv.set_curriculum``), set at the start of every rollout.

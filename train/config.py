@@ -50,7 +50,7 @@ META_KEYS = (
     "n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eval_env_kwargs",
     "residual_scale", "include_estimates", "residual_gate", "residual_level",
     "residual_smoothing", "residual_penalty", "curriculum",
-    "eval_freq", "eval_tracks", "checkpoint_freq", "validation_episodes",
+    "eval_freq", "eval_tracks", "checkpoint_freq", "validation_episodes", "normalize_freeze",
     "frame_stack", "callback", "env_wrapper", "vec_env_wrapper", "normalize_kwargs",
 )
 
@@ -87,6 +87,7 @@ class TrainConfig:
     policy: str = "MlpPolicy"
     hyperparams: dict = field(default_factory=dict)  # algorithm constructor kwargs (raw YAML values)
     normalize: dict | None = field(default_factory=lambda: {"norm_obs": True, "norm_reward": True})
+    normalize_freeze: int = 0  # env steps after which VecNormalize statistics stay fixed (0: never)
     env_kwargs: dict = field(default_factory=dict)
     eval_env_kwargs: dict = field(default_factory=dict)
     residual_scale: float | list = 0.1
@@ -280,7 +281,7 @@ def build_config(*, algo: str, env_id: str, residual: str | None = None,
         cfg.curriculum = dict(hp.pop("curriculum") or {}) or None
     if "eval_tracks" in hp:
         cfg.eval_tracks = list(hp.pop("eval_tracks"))
-    for k in ("eval_freq", "checkpoint_freq", "validation_episodes"):
+    for k in ("eval_freq", "checkpoint_freq", "validation_episodes", "normalize_freeze"):
         if k in hp:
             setattr(cfg, k, int(float(hp.pop(k))))
     for k in META_KEYS:

@@ -349,6 +349,10 @@ def _learn(cfg: TrainConfig, model, venv, out: Path, ckpt, prior: dict, start_st
         from train.callbacks import CurriculumCallback
 
         cbs.insert(1, CurriculumCallback(cfg.curriculum, verbose=cfg.verbose))
+    if cfg.normalize_freeze and cfg.normalize is not None:
+        from train.callbacks import FreezeNormalizationCallback
+
+        cbs.insert(1, FreezeNormalizationCallback(cfg.normalize_freeze, verbose=cfg.verbose))
     remaining = max(0, int(cfg.timesteps) - start_steps)
     status = "completed"
     try:

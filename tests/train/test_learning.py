@@ -161,11 +161,13 @@ def test_curriculum_schedule_and_application(tmp_path):
     ("adaptive", "quad_env/RandomTrack-v0:residual-validated"),
     ("adaptive", "quad_env/RandomTrack-v0:residual-big-batch"),
     ("adaptive", "quad_env/RandomTrack-v0:residual-slow"),
+    ("adaptive", "quad_env/RandomTrack-v0:residual-frozen-norm"),
+    ("adaptive", "quad_env/RandomTrack-v0:residual-frozen-norm-slow"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
     assert key == entry and hp["policy"] == ALIAS
-    third = entry.endswith(("-validated", "-big-batch", "-slow"))
+    third = entry.endswith(("-validated", "-big-batch", "-slow", "-frozen-norm"))
     if third or entry.endswith(("-cost", "-wind", "-capped", "-wide")):  # YAML merge keys
         rnd = hp["env_kwargs"]["randomize"]
         assert rnd["event_at_start"] == 0.5 and hp["residual_penalty"] == 0.1
@@ -175,6 +177,8 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         assert hp["n_envs"] == 1024 and hp["n_steps"] == (256 if entry.endswith("-big-batch") else 64)
         assert hp["env_kwargs"]["max_position_error"] == (
             10.0 if third or entry.endswith("-wide") else 3.0)
+        if "frozen-norm" in entry:  # the statistics stop moving after 1M steps
+            assert float(hp["normalize_freeze"]) == 1e6
         if third:  # best/ chosen on the held-out set, not a paper track
             assert hp["eval_tracks"][0] == "validation" and hp["validation_episodes"] == 32
         assert hp["curriculum"]["aggressiveness"] == ([0.5, 0.75] if entry.endswith("-capped")

@@ -125,6 +125,19 @@ def test_a_crash_on_the_validation_set_scores_the_termination_bound_squared(tmp_
     assert all(r["pos_mse"] == pytest.approx(1e-6) for r in rows)
 
 
+@pytest.mark.parametrize("freeze", [0, 1024])
+def test_normalization_statistics_stop_updating_after_normalize_freeze_steps(tmp_path, freeze):
+    _quad_ready()
+    cfg = build_config(algo="ppo", env_id="quad_env/RandomTrack-v0", overrides={
+        **QUAD_SMALL, "out": str(tmp_path / "run"), "timesteps": 3072, "eval_freq": 0})
+    cfg.normalize_freeze = freeze
+    train(cfg)
+    last = tmp_path / "run" / "checkpoints" / "step-000000003072" / "vecnormalize.json"
+    count = json.loads(last.read_text())["obs_rms"]["count"]
+    # 8 envs: one count per env step, plus the first reset's 8
+    assert count == pytest.approx((1024 if freeze else 3072) + 8, abs=1.0)
+
+
 def test_ppo_end_to_end_vector_env(tmp_path):
     _quad_ready()
     from policies.pretrained import load_run

@@ -290,3 +290,14 @@ quad_env/RandomTrack-v0:residual-big-batch:
 quad_env/RandomTrack-v0:residual-slow:
   <<: *residual_validated
   learning_rate: !!float 2e-5
+# The small-step pilot degraded on the validation set sooner than the default step (34.5 against
+# 22.0 at 10M steps, seed 0), which a drift of the policy's own steps does not explain; a drift of
+# the observation normalization, which the policy must keep following, does (the curriculum moves
+# the statistics for its first 10M steps). These pilots freeze the statistics after 1M steps.
+quad_env/RandomTrack-v0:residual-frozen-norm:
+  <<: *residual_validated
+  normalize_freeze: !!float 1e6
+quad_env/RandomTrack-v0:residual-frozen-norm-slow:
+  <<: *residual_validated
+  normalize_freeze: !!float 1e6
+  learning_rate: !!float 2e-5
