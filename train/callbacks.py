@@ -124,12 +124,25 @@ class TrackEvalCallback(EvalCallback):
         self.label = label
         self.t_start = t_start
         self.best_dir = Path(best_dir) if best_dir else None
-        self.best_mse = math.inf
+        self.best_mse = self._saved_best(label)
         self.eval_seed = eval_seed
         self.crash_mse = float(crash_mse)
         self.history = history if history is not None else []
         self._metrics: EpisodeMetrics | None = None
         self._t0 = time.monotonic()
+
+    def _saved_best(self, label: str) -> float:
+        """The MSE of the model already in ``best_dir`` (a resumed run), so that a worse model
+        does not replace it; infinity when there is none (or it was chosen on another track)."""
+        state = self.best_dir / "state.json" if self.best_dir is not None else None
+        if state is None or not state.exists():
+            return math.inf
+        import json
+
+        saved = json.loads(state.read_text(encoding="utf-8"))
+        if saved.get("track") != label or "pos_mse" not in saved:
+            return math.inf
+        return float(saved["pos_mse"])
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
         super()._log_success_callback(locals_, globals_)

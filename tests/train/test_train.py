@@ -116,6 +116,19 @@ def test_validation_flies_the_same_held_out_episodes_at_every_evaluation_and_sel
     assert best["track"] == "validation" and best["pos_mse"] == rows[0]["pos_mse"]
 
 
+def test_a_resumed_run_keeps_a_better_best_model_it_already_has(tmp_path):
+    _quad_ready()
+    out, rows = _validation_run(tmp_path, "val", {})
+    state = out / "best" / "state.json"
+    better = {**json.loads(state.read_text()), "pos_mse": rows[0]["pos_mse"] / 2}  # as if earlier
+    state.write_text(json.dumps(better))
+    cfg = read_config(out)
+    cfg.timesteps = 5120
+    s = train(cfg, resume=True)
+    assert s["status"] == "completed"
+    assert json.loads(state.read_text()) == better  # not replaced by the (worse) later models
+
+
 def test_a_crash_on_the_validation_set_scores_the_termination_bound_squared(tmp_path):
     _quad_ready()
     # at 1 mm of allowed error every validation episode ends early (a crash) ...
