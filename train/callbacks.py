@@ -4,6 +4,7 @@ tracks with tracking metrics, and signal handling."""
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import signal
 import threading
@@ -137,8 +138,6 @@ class TrackEvalCallback(EvalCallback):
         state = self.best_dir / "state.json" if self.best_dir is not None else None
         if state is None or not state.exists():
             return math.inf
-        import json
-
         saved = json.loads(state.read_text(encoding="utf-8"))
         if saved.get("track") != label or "pos_mse" not in saved:
             return math.inf

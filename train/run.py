@@ -112,8 +112,9 @@ def _versions() -> dict:
 VALIDATION = "validation"
 
 
-def _eval_spec(cfg: TrainConfig, spec) -> tuple[str, str, dict, float, int, float]:
-    """``(label, env_id, kwargs, t_start, episodes, crash_mse)`` of one ``eval_tracks`` entry.
+def _eval_spec(cfg: TrainConfig, spec) -> tuple[str, str, dict, float, int, float, int, int]:
+    """``(label, env_id, kwargs, t_start, episodes, crash_mse, seed, n_envs)`` of one
+    ``eval_tracks`` entry (``n_envs``: how many of its episodes fly side by side).
 
     ``"validation"``: the training env and distribution (``env_kwargs``, at the env's full
     aggressiveness, whatever the curriculum does to the training envs) on
@@ -129,7 +130,9 @@ def _eval_spec(cfg: TrainConfig, spec) -> tuple[str, str, dict, float, int, floa
 
         kwargs = dict(cfg.env_kwargs)
         bound = float(kwargs.get("max_position_error", EnvOptions.max_position_error))
-        return (VALIDATION, cfg.env_id, kwargs, 0.0, cfg.validation_episodes, bound * bound)
+        episodes = cfg.validation_episodes
+        return (VALIDATION, cfg.env_id, kwargs, 0.0, episodes, bound * bound, 20_000 + cfg.seed,
+                max(1, min(episodes, 64)))
     from train.tracks import track
 
     label, env_id, kwargs, t_start = track(spec) if not isinstance(spec, dict) else (
@@ -137,7 +140,8 @@ def _eval_spec(cfg: TrainConfig, spec) -> tuple[str, str, dict, float, int, floa
     # nominal tracks are deterministic (one episode says it all); randomized ones get
     # eval_episodes seeds, flown side by side
     episodes = cfg.eval_episodes if "random" in label else 1
-    return label, env_id, kwargs, t_start, episodes, math.inf
+    return (label, env_id, kwargs, t_start, episodes, math.inf, 10_000 + cfg.seed,
+            max(1, min(episodes, 8)))
 
 
 def _eval_callbacks(cfg: TrainConfig, out: Path, history: list, gamma: float,
@@ -149,10 +153,8 @@ def _eval_callbacks(cfg: TrainConfig, out: Path, history: list, gamma: float,
     if cfg.eval_freq <= 0 or not cfg.eval_tracks:
         return cbs
     for j, spec in enumerate(cfg.eval_tracks):
-        label, env_id, kwargs, t_start, episodes, crash_mse = _eval_spec(cfg, spec)
+        label, env_id, kwargs, t_start, episodes, crash_mse, seed, n = _eval_spec(cfg, spec)
         kwargs = {**kwargs, **cfg.policy_env_kwargs()}
-        n = max(1, min(episodes, 8 if label != VALIDATION else 64))
-        seed = (20_000 if label == VALIDATION else 10_000) + cfg.seed
         env = make_sb3_vec(env_id, n, kwargs, **cfg.residual_kwargs(), seed=seed,
                            normalize=cfg.normalize, training=False, gamma=gamma,
                            info_keys=EVAL_INFO_KEYS)

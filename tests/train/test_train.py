@@ -116,6 +116,33 @@ def test_validation_flies_the_same_held_out_episodes_at_every_evaluation_and_sel
     assert best["track"] == "validation" and best["pos_mse"] == rows[0]["pos_mse"]
 
 
+def test_the_base_scores_on_the_validation_set_what_a_zero_residual_scores_there(tmp_path):
+    _quad_ready()
+    from train.validation import base_validation_score
+
+    cfg = build_config(algo="ppo", env_id="quad_env/RandomTrack-v0", residual="adaptive",
+                       overrides={**QUAD_SMALL, "out": str(tmp_path / "res"), "timesteps": 2048,
+                                  "eval_freq": 1024, "eval_tracks": ["validation"],
+                                  "validation_episodes": 3,
+                                  "env_kwargs": {"max_episode_steps": 120}})
+    cfg.policy = "AsymmetricMlpPolicy"  # its action head starts at exactly zero, and lr 0 keeps it
+    cfg.hyperparams = {**cfg.hyperparams, "learning_rate": 0.0,
+                       "policy_kwargs": "dict(net_arch=[32, 32], zero_action_init=True)"}
+    rows = [r for r in train(cfg)["history"] if r["track"] == "validation"]
+    base = base_validation_score(str(tmp_path / "res"))
+    assert base["episodes"] == 3 and rows
+    assert all(r["pos_mse"] == base["score"] for r in rows)  # the same episodes, bit for bit
+
+
+def test_a_run_from_scratch_has_no_base_validation_score(tmp_path):
+    _quad_ready()
+    from train.validation import base_validation_score
+
+    out, _ = _validation_run(tmp_path, "scratch", {})
+    with pytest.raises(ValueError, match="from scratch"):
+        base_validation_score(str(out))
+
+
 def test_a_resumed_run_keeps_a_better_best_model_it_already_has(tmp_path):
     _quad_ready()
     out, rows = _validation_run(tmp_path, "val", {})
