@@ -40,7 +40,10 @@ __all__ = ["CLAMP_TOL", "proj_step", "mass_law", "inertia_law_runs", "inertia_co
 
 
 
-@nb.njit(**JIT)
+# proj_euler and proj_step are inlined into each adaptive law like the other units (issue 11):
+# +2 % on the adaptive controller's predict at N = 4096 (README, Performance), for +26 s of cold
+# JIT (warm-up 197 -> 223 s)
+@nb.njit(inline="always", **JIT)
 def proj_euler(theta, y, k, gamma, center, coff, cstride, r, eps, dt):
     """One forward-Euler step of ``theta_dot = Proj(theta, gamma y)``; returns h before it."""
     den = 2.0 * eps * r + eps * eps
@@ -68,7 +71,7 @@ _PROJ_MAX_SUB = 64
 CLAMP_TOL = 0.01
 
 
-@nb.njit(**JIT)
+@nb.njit(inline="always", **JIT)
 def proj_step(theta, y, k, gamma, center, coff, cstride, r, eps, dt):
     """Gamma-projection update of ``theta[0:k]`` (in place) over ``dt`` with direction
     ``y[0:k]`` held. The ball centre is ``center[coff + j*cstride]``.
