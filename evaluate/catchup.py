@@ -63,31 +63,16 @@ def min_ise(reference: np.ndarray, start: np.ndarray, dt: float, a_max: float) -
     return float(res.fun), a_max * u / np.sqrt(1.0 + (u * u).sum(axis=1))[:, None]
 
 
-def _fly(env_kwargs: dict, t0: float, t1: float):
-    """The adaptive controller on the figure-8: times, reference and vehicle positions."""
-    import gymnasium as gym
+def _fly(scenario: str, t0: float, t1: float):
+    """The adaptive controller on ``scenario`` (``evaluate.rollout.fly``, the env's closed
+    loop): times from ``t0`` to ``t1``, reference and vehicle positions, its tilt limit, the
+    control period."""
+    from evaluate.rollout import fly
 
-    import policies
-    import quad_env  # noqa: F401  (registers the ids)
-
-    env = gym.make("quad_env/Figure8-v0", **env_kwargs)
-    ctrl = policies.make("adaptive", env)
-    obs, _ = env.reset(seed=0)
-    state, start = None, True
-    t, ref, pos = [], [], []
-    while True:
-        action, state = ctrl.predict(obs, state, episode_start=start)
-        start = False
-        obs, _, terminated, truncated, info = env.step(action)
-        t.append(info["time"])
-        ref.append(np.asarray(info["reference"]["position"], dtype=np.float64))
-        pos.append(np.asarray(info["state"]["position"], dtype=np.float64))
-        if terminated or truncated or info["time"] >= t1:
-            break
-    env.close()
-    t, ref, pos = np.array(t), np.array(ref), np.array(pos)
-    keep = t >= t0 - 1e-9
-    return t[keep], ref[keep], pos[keep], float(ctrl.gains.max_tilt), float(env.unwrapped.config.ctrl_dt)
+    run = fly(scenario, "adaptive", duration=t1)
+    keep = run["t"] >= t0 - 1e-9
+    return (run["t"][keep], run["ref_position"][keep, 0], run["position"][keep, 0],
+            float(run["gains"].max_tilt), float(run["ctrl_dt"]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -98,10 +83,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--horizon", type=float, default=6.0, help="seconds after the step that are optimized (default 6)")
     a = p.parse_args(argv)
     t0 = 10.0
-    t, ref, pos, tilt, dt = _fly({"scenario": a.scenario}, t0, t0 + a.horizon)
+    t, ref, pos, tilt, dt = _fly(a.scenario, t0, t0 + a.horizon)
     a_max = 9.8 * math.tan(tilt)
     base = float(((pos - ref) ** 2).sum() * dt)
-    bound, _ = min_ise(ref[:, :2], pos[0, :2], dt, a_max)
+    # sample k is the state at t_k: the point mass starts at the vehicle's t0 state (at rest on
+    # the reference) and min_ise's positions are those after each step
+    bound, _ = min_ise(ref[1:, :2], pos[0, :2], dt, a_max)
     print(f"{a.scenario}, {a.horizon:g} s after the step at t = {t0:g} s, tilt limit {math.degrees(tilt):.0f} deg "
           f"(a_max {a_max:.2f} m/s^2):")
     print(f"  adaptive controller   ISE {base:.3f} m^2 s   MSE over {a.window:g} s {base / a.window:.4f} m^2")

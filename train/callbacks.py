@@ -170,7 +170,7 @@ class TrackEvalCallback(EvalCallback):
             used = self._metrics.done
             crashed = r["crashed"][used]
             mse = r["mse"][used]
-            per_ep = np.where(crashed, self.crash_mse, mse.sum(axis=1))
+            per_ep = self._metrics.scores(self.crash_mse)
             ok = ~crashed
             mean_axes = np.nanmean(mse[ok], axis=0) if ok.any() else np.full(3, np.nan)
             row = {

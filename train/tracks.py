@@ -178,6 +178,12 @@ class EpisodeMetrics:
         self.crashed[term] = True
         self.done |= end
 
+    def scores(self, crash_mse: float = np.inf) -> np.ndarray:
+        """Per finished episode: its total position MSE (m^2, summed over the axes), or
+        ``crash_mse`` for a crashed one (what ``best/`` and the validation set rank by)."""
+        r = self.result()
+        return np.where(r["crashed"][self.done], crash_mse, r["mse"][self.done].sum(axis=1))
+
     def result(self) -> dict:
         with np.errstate(invalid="ignore", divide="ignore"):
             mse = self.sq / self.count[:, None]

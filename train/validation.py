@@ -44,7 +44,7 @@ def base_validation_score(run_dir: str) -> dict:
     r = metrics.result()
     crashed = r["crashed"]
     mse = r["mse"].sum(axis=1)
-    return {"score": float(np.mean(np.where(crashed, crash_mse, mse))),
+    return {"score": float(np.mean(metrics.scores(crash_mse))),
             "crash_rate": float(np.mean(crashed)),
             "mse_survived": float(np.mean(mse[~crashed])) if (~crashed).any() else float("nan"),
             "episodes": int(episodes)}
