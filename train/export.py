@@ -90,13 +90,18 @@ def mlp_from_sb3(model):
         return MLPPolicy(hidden, mean, act, "gaussian", low, high, log_std=log_std,
                          drop=(fx.start, fx.stop) if isinstance(fx, DropSlice) else None)
     if isinstance(model, sb3.SAC):
+        from train.policies import DropSlice
+
         actor = pol.actor
-        if not isinstance(actor.features_extractor, FlattenExtractor):
-            raise ValueError("only SAC MlpPolicy (flatten features) can be exported")
+        fx = actor.features_extractor
+        if not isinstance(fx, (FlattenExtractor, DropSlice)):
+            raise ValueError("only SAC MlpPolicy / AsymmetricMlpPolicy (flatten features) can "
+                             "be exported")
         hidden, act = _mlp_layers(actor.latent_pi)
         mean = (actor.mu.weight.detach().cpu().numpy(), actor.mu.bias.detach().cpu().numpy())
         log_std = (actor.log_std.weight.detach().cpu().numpy(), actor.log_std.bias.detach().cpu().numpy())
-        return MLPPolicy(hidden, mean, act, "squashed-gaussian", low, high, log_std=log_std)
+        return MLPPolicy(hidden, mean, act, "squashed-gaussian", low, high, log_std=log_std,
+                         drop=(fx.start, fx.stop) if isinstance(fx, DropSlice) else None)
     raise ValueError(f"cannot export {type(model).__name__} (PPO and SAC only)")
 
 

@@ -13,7 +13,12 @@ at deployment; the actor's output does not depend on them (tested).
 is exactly 0: a residual policy starts as its base controller (residual policy learning,
 Silver et al. 2018).
 
-Registered as the policy alias ``"AsymmetricMlpPolicy"`` of PPO and A2C when this module is
+``AsymmetricSACPolicy`` is the same for SAC: its actor (and so the deployed policy) reads the
+observation without the privileged slice, its twin Q critics read all of it; with
+``zero_action_init`` the actor's mean head starts at zero (tanh(0) = 0: the base exactly, up to
+the exploration noise of training).
+
+Registered as the policy alias ``"AsymmetricMlpPolicy"`` of PPO, A2C and SAC when this module is
 imported (``python -m train`` imports it; rl-zoo3: ``--gym-packages train.policies``). Saves
 and loads like any SB3 policy: its keyword arguments are stored in the model zip.
 """
@@ -27,9 +32,11 @@ import numpy as np
 import torch as th
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, MlpExtractor
+from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
-__all__ = ["AsymmetricActorCriticPolicy", "DropSlice", "privileged_slice", "ALIAS"]
+__all__ = ["AsymmetricActorCriticPolicy", "AsymmetricSACPolicy", "DropSlice", "privileged_slice",
+           "ALIAS"]
 
 ALIAS = "AsymmetricMlpPolicy"
 
@@ -123,12 +130,43 @@ class AsymmetricActorCriticPolicy(ActorCriticPolicy):
         return data
 
 
+class AsymmetricSACPolicy(SACPolicy):
+    """SAC's policy with the actor on the observation without ``privileged`` entries and the
+    critics on all of it (arguments as ``AsymmetricActorCriticPolicy``'s besides SAC's)."""
+
+    def __init__(self, observation_space, action_space, lr_schedule, *args,
+                 privileged: tuple[int, int] | list | None = None,
+                 zero_action_init: bool = False, **kwargs: Any) -> None:
+        self.privileged = None if privileged is None else (int(privileged[0]),
+                                                           int(privileged[1]))
+        self.zero_action_init = bool(zero_action_init)
+        kwargs["share_features_extractor"] = False
+        super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None):
+        if self.privileged is not None:
+            features_extractor = DropSlice(self.observation_space, *self.privileged)
+        actor = super().make_actor(features_extractor)
+        if self.zero_action_init:
+            with th.no_grad():
+                actor.mu.weight.zero_()
+                actor.mu.bias.zero_()
+        return actor
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(privileged=self.privileged, zero_action_init=self.zero_action_init)
+        data.pop("share_features_extractor", None)
+        return data
+
+
 def register() -> None:
-    """Add the alias to PPO's and A2C's policy tables (idempotent)."""
-    from stable_baselines3 import A2C, PPO
+    """Add the alias to PPO's, A2C's and SAC's policy tables (idempotent)."""
+    from stable_baselines3 import A2C, PPO, SAC
 
     for algo in (PPO, A2C):
         algo.policy_aliases = {**algo.policy_aliases, ALIAS: AsymmetricActorCriticPolicy}
+    SAC.policy_aliases = {**SAC.policy_aliases, ALIAS: AsymmetricSACPolicy}
 
 
 register()
