@@ -11,6 +11,16 @@ The script flies the adaptive controller on the same track for comparison.
 
 The optimum is found with L-BFGS over the piecewise-constant accelerations, written
 ``a = a_max u / sqrt(1 + |u|^2)`` so that the bound on ``|a|`` holds for every ``u``.
+
+``min_ise_tilt`` adds the attitude dynamics that the point mass leaves out: the horizontal
+acceleration is that of the tilt vector ``theta`` (2,), ``a = g tan|theta| theta / |theta|``, and
+the tilt's angular acceleration is at most ``alpha_max`` per axis, the largest roll or pitch
+acceleration the rotors can give the true inertia (all rotors on one side at full thrust, the
+others at their minimum: ``2 l (f_max - f_min) / J``; after the paper's 51x inertia jump about 9
+rad/s^2 against 485 before). The tilt limit is kept by a penalty that grows until the limit holds;
+the optimum of a penalized problem is never above the constrained one, so the figure stays a
+lower bound (up to the optimizer finding its minimum). Small-angle kinematics of the tilt, no
+motor lag, altitude hold.
 """
 
 from __future__ import annotations
@@ -20,7 +30,7 @@ import math
 
 import numpy as np
 
-__all__ = ["min_ise", "main"]
+__all__ = ["min_ise", "min_ise_tilt", "roll_pitch_acceleration_limit", "main"]
 
 
 def _position_map(n: int, dt: float) -> np.ndarray:
@@ -63,6 +73,84 @@ def min_ise(reference: np.ndarray, start: np.ndarray, dt: float, a_max: float) -
     return float(res.fun), a_max * u / np.sqrt(1.0 + (u * u).sum(axis=1))[:, None]
 
 
+def _tan_ratio(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``h(r) = tan(r) / r`` and ``h'(r) / r`` (both smooth at 0: series below 1e-3)."""
+    small = r < 1e-3
+    rs = np.where(small, 1.0, r)
+    h = np.where(small, 1.0 + r * r / 3.0, np.tan(rs) / rs)
+    # h'(r) = (r sec^2 r - tan r) / r^2; h'(r) / r -> 2/3 at 0
+    dh_r = np.where(small, 2.0 / 3.0, (rs / np.cos(rs) ** 2 - np.tan(rs)) / rs**3)
+    return h, dh_r
+
+
+def min_ise_tilt(reference: np.ndarray, start: np.ndarray, dt: float, tilt_max: float,
+                 alpha_max: float, gravity: float = 9.81) -> tuple[float, np.ndarray, bool]:
+    """``min_ise`` for a point mass whose horizontal acceleration comes from a tilt vector
+    (``a = g tan|theta| theta/|theta|``, ``|theta| <= tilt_max`` rad) that starts level and at
+    rest and whose angular acceleration, held over each step ``dt``, is at most ``alpha_max``
+    (rad/s^2) per axis. Returns the ISE (m^2 s), the tilt vectors after each step (n, 2) (rad)
+    and whether the optimizer (SLSQP: the angular accelerations as bounds, the tilt limit as
+    constraints) reported convergence. A local optimum of a non-convex problem."""
+    from scipy.optimize import minimize
+
+    ref = np.asarray(reference, dtype=np.float64)
+    if ref.ndim != 2 or ref.shape[1] != 2:
+        raise ValueError(f"reference must have shape (n, 2), got {ref.shape}")
+    for name, v in (("tilt_max", tilt_max), ("alpha_max", alpha_max), ("dt", dt)):
+        if not (v > 0 and math.isfinite(v)):
+            raise ValueError(f"{name} must be a positive number, got {v!r}")
+    if not tilt_max < math.pi / 2:
+        raise ValueError(f"tilt_max must be below pi/2 rad, got {tilt_max!r}")
+    n = ref.shape[0]
+    K = _position_map(n, dt)  # also the tilts after each step from the angular accelerations
+    p0 = np.asarray(start, dtype=np.float64).reshape(1, 2)
+
+    def parts(u):
+        th = K @ u.reshape(n, 2)
+        h, dh_r = _tan_ratio(np.sqrt((th * th).sum(axis=1)))
+        return th, h, dh_r, p0 + K @ (gravity * h[:, None] * th) - ref
+
+    def cost(u):
+        th, h, dh_r, e = parts(u)
+        g_a = 2.0 * dt * (K.T @ e)
+        # da/dtheta = g (h I + (h'/r) theta theta^T)
+        g_th = gravity * (h[:, None] * g_a + dh_r[:, None] * th * (th * g_a).sum(axis=1)[:, None])
+        return float((e * e).sum() * dt), (K.T @ g_th).ravel()
+
+    def room(u):  # tilt_max^2 - |theta_k|^2 >= 0
+        th = K @ u.reshape(n, 2)
+        return tilt_max * tilt_max - (th * th).sum(axis=1)
+
+    def room_jac(u):
+        th = K @ u.reshape(n, 2)
+        return (-2.0 * th[:, None, :] * K[:, :, None]).reshape(n, 2 * n)
+
+    res = minimize(cost, np.zeros(2 * n), jac=True, method="SLSQP",
+                   bounds=[(-alpha_max, alpha_max)] * (2 * n),
+                   constraints=[{"type": "ineq", "fun": room, "jac": room_jac}],
+                   options={"maxiter": 3000, "ftol": 1e-12})
+    th, _, _, e = parts(res.x)
+    return float((e * e).sum() * dt), th, bool(res.success)
+
+
+def roll_pitch_acceleration_limit(params, inertia=None) -> float:
+    """The largest roll or pitch angular acceleration (rad/s^2) the rotors of ``params`` (a
+    ``QuadrotorParams``) can give the inertia ``inertia`` (3, 3; default the airframe's): each
+    axis's rotors on one side at full thrust and the others at their minimum, over the smaller
+    diagonal inertia (a bound: the collective thrust and the cross-coupling are ignored)."""
+    J = np.asarray(params.inertia if inertia is None else inertia, dtype=np.float64)
+    f_max = params.k_f * params.rotor_speed_max**2
+    f_min = params.k_f * params.rotor_speed_min**2
+    pos = np.asarray(params.rotor_positions, dtype=np.float64)
+    def largest(arm):  # max |sum arm_i f_i| over f_i in [f_min, f_max]
+        up = np.where(arm > 0, arm * f_max, arm * f_min).sum()
+        down = np.where(arm < 0, arm * f_max, arm * f_min).sum()
+        return max(abs(up), abs(down))
+
+    # roll torque from the rotors' y arms, pitch torque from their x arms
+    return float(max(largest(pos[:, 1]) / J[0, 0], largest(pos[:, 0]) / J[1, 1]))
+
+
 def _fly(scenario: str, t0: float, t1: float):
     """The adaptive controller on ``scenario`` (``evaluate.rollout.fly``, the env's closed
     loop): times from ``t0`` to ``t1``, reference and vehicle positions, its tilt limit, the
@@ -81,7 +169,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--window", type=float, default=40.0,
                    help="length (s) of the MSE window the ISE is divided by (default 40: t >= 10 s of 50 s)")
     p.add_argument("--horizon", type=float, default=6.0, help="seconds after the step that are optimized (default 6)")
+    p.add_argument("--tilt-dt", type=float, default=0.05,
+                   help="step (s) of the tilt-dynamics optimization (default 0.05; 0 skips it)")
     a = p.parse_args(argv)
+    from quad_env import scenarios
+
     t0 = 10.0
     t, ref, pos, tilt, dt = _fly(a.scenario, t0, t0 + a.horizon)
     a_max = 9.8 * math.tan(tilt)
@@ -94,6 +186,21 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  adaptive controller   ISE {base:.3f} m^2 s   MSE over {a.window:g} s {base / a.window:.4f} m^2")
     print(f"  point-mass bound      ISE {bound:.3f} m^2 s   MSE over {a.window:g} s {bound / a.window:.4f} m^2 "
           f"({100 * (1 - bound / base):.0f} % below the controller)")
+    if a.tilt_dt > 0:
+        sc = scenarios.get(a.scenario)
+        true = sc.params_at(t0 + 1e-9)  # the plant just after the step (the J event is at t0)
+        params = sc.base_params
+        alpha = roll_pitch_acceleration_limit(params, true["inertia"])
+        f_all = 4.0 * true["k_f"] * params.rotor_speed_max**2
+        level = math.acos(min(1.0, true["mass"] * params.gravity / f_all))
+        step = max(1, int(round(a.tilt_dt / dt)))
+        r = ref[step::step, :2]
+        print(f"  with tilt dynamics (roll/pitch acceleration <= {alpha:.1f} rad/s^2 at the true inertia, "
+              f"steps of {step * dt:g} s):")
+        for label, limit in (("base's tilt limit", tilt), ("altitude-hold limit", level)):
+            ise, _, ok = min_ise_tilt(r, pos[0, :2], step * dt, limit, alpha, params.gravity)
+            print(f"    {label} {math.degrees(limit):2.0f} deg  ISE {ise:.3f} m^2 s   MSE {ise / a.window:.4f} m^2 "
+                  f"({100 * (1 - ise / base):.0f} % below the controller){'' if ok else '  (not converged)'}")
     return 0
 
 

@@ -61,3 +61,86 @@ def test_bad_acceleration_limit_is_refused_by_name(a_max):
 def test_a_reference_that_is_not_a_2d_array_is_refused():
     with pytest.raises(ValueError, match="reference"):
         min_ise(np.zeros(10), np.zeros(1), DT, A_MAX)
+
+
+# ---- with tilt dynamics (min_ise_tilt) ------------------------------------------------------
+TILT = math.radians(30.0)
+G = 9.8
+TDT = 0.05
+
+
+def _short_line(horizon=2.0, v=5.6):
+    t = TDT * np.arange(1, int(round(horizon / TDT)) + 1)
+    return np.stack([v * t, np.zeros_like(t)], axis=1)
+
+
+def _tilt_policy_ise(ref, alpha, hold_steps, ramp_steps):
+    """ISE of a feasible open-loop tilt schedule along x: bang-bang up to a tilt, hold, and
+    bang-bang back, with the same discretization as min_ise_tilt (a policy it must not lose to)."""
+    from evaluate.catchup import _position_map
+
+    n = len(ref)
+    u = np.zeros(n)
+    seq = [alpha] * ramp_steps + [-alpha] * ramp_steps + [0.0] * hold_steps \
+        + [-alpha] * ramp_steps + [alpha] * ramp_steps
+    u[:min(n, len(seq))] = seq[:n]
+    K = _position_map(n, TDT)
+    th = K @ u
+    assert np.abs(th).max() <= TILT + 1e-12  # feasible
+    x = K @ (G * np.tan(th))
+    return float(((x - ref[:, 0]) ** 2 + ref[:, 1] ** 2).sum() * TDT)
+
+
+def test_with_instant_attitude_the_tilt_bound_is_the_point_mass_bound():
+    from evaluate.catchup import min_ise_tilt
+
+    ref = _short_line()
+    pm, _ = min_ise(ref, np.zeros(2), TDT, G * math.tan(TILT))
+    # 1000 rad/s^2 reaches the tilt limit within the first step of 0.05 s
+    tilt, th, ok = min_ise_tilt(ref, np.zeros(2), TDT, TILT, 1e3, G)
+    assert ok
+    assert tilt == pytest.approx(pm, rel=0.02)
+    assert np.sqrt((th * th).sum(axis=1)).max() <= TILT * (1 + 1e-6)
+
+
+def test_a_slower_attitude_costs_more_and_the_optimum_beats_feasible_schedules():
+    from evaluate.catchup import min_ise_tilt
+
+    ref = _short_line()
+    costs = []
+    for alpha in (100.0, 9.4):
+        ise, th, ok = min_ise_tilt(ref, np.zeros(2), TDT, TILT, alpha, G)
+        assert ok
+        # the limits hold: tilt, and the angular acceleration (second differences from rest)
+        assert np.sqrt((th * th).sum(axis=1)).max() <= TILT * (1 + 1e-6)
+        d2 = np.diff(np.vstack([np.zeros((2, 2)), th]), n=2, axis=0)
+        assert np.abs(d2).max() <= alpha * TDT**2 * (1 + 1e-6)
+        costs.append(ise)
+        ramp = int(math.floor(math.sqrt(TILT / alpha) / TDT))  # up to (at most) the limit
+        for hold in (0, 5, 10, 20):
+            assert ise <= _tilt_policy_ise(ref, alpha, hold, ramp) * (1 + 1e-9)
+    assert costs[1] > 1.5 * costs[0]
+
+
+def test_roll_pitch_acceleration_limit_of_the_mambo_before_and_after_the_inertia_jump():
+    from evaluate.catchup import roll_pitch_acceleration_limit
+    from quad_env import QuadrotorParams
+
+    p = QuadrotorParams.mambo()
+    l = abs(p.rotor_positions[0, 1])
+    df = p.k_f * (p.rotor_speed_max**2 - p.rotor_speed_min**2)
+    # two rotors of each side at full thrust, two at their minimum, over the roll inertia
+    assert roll_pitch_acceleration_limit(p) == pytest.approx(2 * l * df / p.inertia[0, 0], rel=1e-12)
+    J = np.diag([0.003, 0.0037, 0.0051])  # the paper's inertia after the jump
+    assert roll_pitch_acceleration_limit(p, J) == pytest.approx(9.42, abs=0.01)
+
+
+@pytest.mark.parametrize("kw", [dict(tilt_max=0.0), dict(tilt_max=2.0), dict(alpha_max=-1.0),
+                                dict(alpha_max=math.nan), dict(dt=0.0)])
+def test_bad_tilt_arguments_are_refused_by_name(kw):
+    from evaluate.catchup import min_ise_tilt
+
+    args = dict(dt=TDT, tilt_max=TILT, alpha_max=9.4)
+    args.update(kw)
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        min_ise_tilt(_short_line(0.5), np.zeros(2), **args)

@@ -300,3 +300,40 @@ def test_command_residual_smoothing_low_passes_the_shift_and_matches_the_policy(
                        ctrl_dt=dt)
     with pytest.raises(ValueError, match="smoothing"):
         ResidualPolicy(make_base("adaptive", plain), lambda x: x, level="command", smoothing=-1)
+
+
+def test_asymmetric_sac_actor_ignores_the_privileged_block_critics_read_it_and_it_exports(
+        tmp_path):
+    from stable_baselines3 import SAC
+
+    from train.export import mlp_from_sb3
+    from train.policies import AsymmetricSACPolicy
+
+    venv = _venv()
+    sl = privileged_slice(venv.get_attr("obs_layout")[0])
+    model = SAC(ALIAS, venv, learning_starts=8, batch_size=16, seed=0, device="cpu",
+                policy_kwargs=dict(privileged=sl, zero_action_init=True, net_arch=[16, 16]))
+    pol = model.policy
+    assert isinstance(pol, AsymmetricSACPolicy)
+    assert pol.actor.features_dim == venv.observation_space.shape[0] - 9
+    obs = venv.reset()
+    # the mean head starts at zero: the residual's base exactly
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], 0.0)
+    model.learn(64)  # moves the head off zero
+    other = obs.copy()
+    other[:, sl[0]:sl[1]] += 3.0
+    a1 = model.predict(obs, deterministic=True)[0]
+    assert np.abs(a1).max() > 0.0
+    np.testing.assert_array_equal(a1, model.predict(other, deterministic=True)[0])
+    act = th.as_tensor(a1)
+    with th.no_grad():
+        q1 = pol.critic(th.as_tensor(obs), act)[0]
+        q2 = pol.critic(th.as_tensor(other), act)[0]
+    assert not th.allclose(q1, q2)
+    model.save(tmp_path / "m.zip")
+    loaded = SAC.load(tmp_path / "m.zip", device="cpu")
+    assert isinstance(loaded.policy, AsymmetricSACPolicy) and loaded.policy.privileged == sl
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], a1)
+    # the exported numpy actor drops the same slice and gives the same actions
+    mlp = mlp_from_sb3(model)
+    np.testing.assert_allclose(mlp.predict(other)[0], a1, rtol=1e-5, atol=1e-6)
