@@ -86,14 +86,9 @@ class _TwoInputMlpExtractor(nn.Module):
         return self.value_net(features)
 
 
-class AsymmetricActorCriticPolicy(ActorCriticPolicy):
-    """Actor on the observation without ``privileged`` entries, critic on all of it.
-
-    Args (besides ``ActorCriticPolicy``'s):
-        privileged: ``(start, stop)`` of the entries only the critic sees, or None (a plain
-            MLP actor-critic with separate extractors).
-        zero_action_init: zero the action head so the initial mean action is exactly 0.
-    """
+class _Asymmetric:
+    """The two options both asymmetric policies take (``privileged``, ``zero_action_init``),
+    with separate actor and critic extractors, stored in the model zip."""
 
     def __init__(self, observation_space, action_space, lr_schedule, *args,
                  privileged: tuple[int, int] | list | None = None,
@@ -103,6 +98,22 @@ class AsymmetricActorCriticPolicy(ActorCriticPolicy):
         self.zero_action_init = bool(zero_action_init)
         kwargs["share_features_extractor"] = False
         super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(privileged=self.privileged, zero_action_init=self.zero_action_init)
+        data.pop("share_features_extractor", None)
+        return data
+
+
+class AsymmetricActorCriticPolicy(_Asymmetric, ActorCriticPolicy):
+    """Actor on the observation without ``privileged`` entries, critic on all of it.
+
+    Args (besides ``ActorCriticPolicy``'s):
+        privileged: ``(start, stop)`` of the entries only the critic sees, or None (a plain
+            MLP actor-critic with separate extractors).
+        zero_action_init: zero the action head so the initial mean action is exactly 0.
+    """
 
     def make_features_extractor(self) -> BaseFeaturesExtractor:
         # ActorCriticPolicy makes the actor's extractor first, then the critic's
@@ -123,25 +134,9 @@ class AsymmetricActorCriticPolicy(ActorCriticPolicy):
                 self.action_net.weight.zero_()
                 self.action_net.bias.zero_()
 
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(privileged=self.privileged, zero_action_init=self.zero_action_init)
-        data.pop("share_features_extractor", None)
-        return data
-
-
-class AsymmetricSACPolicy(SACPolicy):
+class AsymmetricSACPolicy(_Asymmetric, SACPolicy):
     """SAC's policy with the actor on the observation without ``privileged`` entries and the
     critics on all of it (arguments as ``AsymmetricActorCriticPolicy``'s besides SAC's)."""
-
-    def __init__(self, observation_space, action_space, lr_schedule, *args,
-                 privileged: tuple[int, int] | list | None = None,
-                 zero_action_init: bool = False, **kwargs: Any) -> None:
-        self.privileged = None if privileged is None else (int(privileged[0]),
-                                                           int(privileged[1]))
-        self.zero_action_init = bool(zero_action_init)
-        kwargs["share_features_extractor"] = False
-        super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
 
     def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None):
         if self.privileged is not None:
@@ -152,12 +147,6 @@ class AsymmetricSACPolicy(SACPolicy):
                 actor.mu.weight.zero_()
                 actor.mu.bias.zero_()
         return actor
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(privileged=self.privileged, zero_action_init=self.zero_action_init)
-        data.pop("share_features_extractor", None)
-        return data
 
 
 def register() -> None:
