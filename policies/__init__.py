@@ -10,6 +10,7 @@ import it lazily).
 
 from __future__ import annotations
 
+import quad_env as _quad_env  # noqa: F401  (first: its cache locators stamp the kernels below)
 from policies import laws
 from policies.gains import GeometricGains, ParameterRanges, c_bound
 from policies.geometric import (AdaptiveGeometricPolicy, GeometricPolicy, LeeAdaptivePolicy,

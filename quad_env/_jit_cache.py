@@ -9,21 +9,49 @@ imports. ``ensure_writable_cache()`` runs before any kernel is defined: in that 
 (created with mode 0700 and used only when this user owns it and nobody else can write to it;
 otherwise a fresh ``tempfile.mkdtemp``) and prints one warning line. Set ``NUMBA_CACHE_DIR``
 yourself to choose the place (and to keep the cache across reboots).
+
+``stamp_kernels_with_package_sources()`` runs next. Numba keys a cached kernel on a hash of its
+own source file only, not of the modules it inlines or calls or takes constants from: after an
+edit of ``quad_env/aero.py`` the plant kernels of ``quad_env/plant.py`` kept loading the old
+physics from the cache, silently. Cache locators installed in front of numba's own add the
+digest of every module of quad_env and policies (taken once per process, at import) to the
+source stamp of those packages' kernels, so numba itself treats a kernel cached from other
+sources as stale and compiles it again (a few minutes for all of them after any edit: `python
+-m quad_env.warmup`). Nothing is deleted, and a process started before an edit stores its
+kernels under its own (old) digest, which later processes do not accept.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import stat
 import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["ensure_writable_cache", "cache_dir_is_writable"]
+__all__ = ["ensure_writable_cache", "cache_dir_is_writable",
+           "stamp_kernels_with_package_sources", "package_digest"]
 
-#: the package directories whose modules define kernels with ``cache=True``
 _HERE = Path(__file__).resolve().parent
-_KERNEL_DIRS = [_HERE, _HERE / "envs", _HERE.parent / "policies"]
+# numba maps a kernel to its cache by os.path.abspath of its file (no symlinks resolved)
+_ROOTS: list[str] = [os.path.dirname(os.path.abspath(__file__)),
+                     os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                  "policies")]
+_DIGEST: str | None = None
+
+
+def _kernel_dirs() -> list[Path]:
+    """The package directories whose modules define kernels with ``cache=True``: quad_env's
+    and policies' (with their subpackages)."""
+    dirs = []
+    for root in (_HERE, _HERE.parent / "policies"):
+        if root.is_dir():
+            dirs += sorted(p.parent for p in root.rglob("__init__.py"))
+    return dirs
+
+
+_KERNEL_DIRS = _kernel_dirs()
 
 
 def cache_dir_is_writable(path: Path) -> bool:
@@ -87,3 +115,79 @@ def ensure_writable_cache() -> str | None:
           f"nor {user}); compiled kernels are cached in {path} (set NUMBA_CACHE_DIR to "
           f"choose the place)", file=sys.stderr, flush=True)
     return path
+
+
+def _sources_digest(roots: list[str]) -> str:
+    """sha256 over the relative path and bytes of every module under ``roots`` (hidden files,
+    such as an editor's lock links, and unreadable files are skipped)."""
+    h = hashlib.sha256()
+    for root in roots:
+        base = Path(root)
+        if not base.is_dir():
+            continue
+        for f in sorted(base.rglob("*.py")):
+            rel = f.relative_to(base)
+            if any(part.startswith(".") for part in rel.parts) or not f.is_file():
+                continue
+            try:
+                data = f.read_bytes()
+            except OSError:
+                continue
+            h.update(f"{base.name}/{rel.as_posix()}\0".encode())
+            h.update(data)
+    return h.hexdigest()
+
+
+def package_digest() -> str | None:
+    """The digest the kernels of this process are stamped with (None before the locators are
+    installed)."""
+    return _DIGEST
+
+
+def _covered(py_file: str) -> bool:
+    path = os.path.abspath(py_file)
+    return any(path.startswith(root + os.sep) for root in _ROOTS)
+
+
+class _PackageStamped:
+    """Mixin for numba's source-file locators: only this project's kernels, whose source stamp
+    also carries the package digest."""
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if not _covered(py_file):
+            return None
+        return super().from_function(py_func, py_file)
+
+    def get_source_stamp(self):
+        return (super().get_source_stamp(), _DIGEST)
+
+
+def stamp_kernels_with_package_sources(*extra_roots: str) -> bool:
+    """Install the locators (idempotent; ``extra_roots``: more package directories to cover,
+    for tests) and take the digest of the sources. Returns False when this numba has no such
+    locators (then kernels are cached as numba does by default)."""
+    global _DIGEST
+    for root in extra_roots:
+        root = os.path.abspath(root)
+        if root not in _ROOTS:
+            _ROOTS.append(root)
+    try:
+        from numba.core import caching
+    except ImportError:
+        return False
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    names = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
+    bases = [getattr(caching, n, None) or getattr(caching, "_" + n, None) for n in names]
+    if impl is None or any(b is None for b in bases) or not hasattr(impl, "_locator_classes"):
+        return False
+    current = list(impl._locator_classes)
+    ours = [c for c in current if issubclass(c, _PackageStamped)]
+    if not ours:
+        ours = [type(f"Stamped{b.__name__.lstrip('_')}", (_PackageStamped, b), {}) for b in bases]
+        impl._locator_classes = ours + current
+    try:
+        _DIGEST = _sources_digest(_ROOTS)
+    except (OSError, ValueError):
+        _DIGEST = None
+    return True

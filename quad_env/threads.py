@@ -207,8 +207,8 @@ def row_kernels(name: str, params: str, body: str, namespace: dict):
     every array argument per row: 10-20% slower at ~100 ns a row (measured). The kernels
     carry the calling module's name and file, as ``name + "_serial"`` / ``name + "_parallel"``:
     numba caches them (``cache=True``) beside that module's own kernels and recompiles them
-    when that file changes. Like any cached kernel they do not see edits of kernels in other
-    modules that they call (``find . -name '*.nb[ic]' -delete`` after such an edit).
+    when that file changes (and, like every kernel of the package, when any of its modules
+    changes: ``quad_env._jit_cache``).
     """
     import numba
 

@@ -16,7 +16,8 @@ Silver et al. 2018).
 ``AsymmetricSACPolicy`` is the same for SAC: its actor (and so the deployed policy) reads the
 observation without the privileged slice, its twin Q critics read all of it; with
 ``zero_action_init`` the actor's mean head starts at zero (tanh(0) = 0: the base exactly, up to
-the exploration noise of training).
+the exploration noise of training), and its log-std head starts at ``log_std_init`` (which
+SB3's own SAC actor ignores without gSDE).
 
 Registered as the policy alias ``"AsymmetricMlpPolicy"`` of PPO, A2C and SAC when this module is
 imported (``python -m train`` imports it; rl-zoo3: ``--gym-packages train.policies``). Saves
@@ -142,6 +143,13 @@ class AsymmetricSACPolicy(_Asymmetric, SACPolicy):
         if self.privileged is not None:
             features_extractor = DropSlice(self.observation_space, *self.privileged)
         actor = super().make_actor(features_extractor)
+        if not self.actor_kwargs.get("use_sde", False):
+            # SB3's SAC actor reads log_std_init only with gSDE; otherwise its log-std head
+            # starts near 0 (std 1: a random residual of most of its range). Here it starts at
+            # log_std_init for every observation.
+            with th.no_grad():
+                actor.log_std.weight.zero_()
+                actor.log_std.bias.fill_(float(self.actor_kwargs["log_std_init"]))
         if self.zero_action_init:
             with th.no_grad():
                 actor.mu.weight.zero_()

@@ -3,9 +3,8 @@ family's encoding at one time (dispatching on the code); ``eval_traj_batch`` doe
 many vehicles at once (each its own kind and time). ``Trajectory.evaluate`` goes through the same
 kernel, so single and vector environments see bit-identical references.
 
-Adding a family: its module's ``_eval_<family>(c, t, out)`` kernel and one branch below (numba
-caches this module's kernels by this file: delete the caches, ``find . -name '*.nb[ic]'
--delete``, after editing a family's kernel)."""
+Adding a family: its module's ``_eval_<family>(c, t, out)`` kernel and one branch below (the
+cached kernels recompile after the edit: ``quad_env._jit_cache``)."""
 
 from __future__ import annotations
 

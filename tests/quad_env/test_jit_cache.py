@@ -82,3 +82,57 @@ def test_shared_temp_dir_owned_by_nobody_else_is_not_trusted(tmp_path, monkeypat
     got = Path(_jit_cache._private_temp_dir())
     assert got != planted and got.parent == tmp_path
     assert stat.S_IMODE(got.stat().st_mode) == 0o700
+
+
+_KERNEL_PROBE = """
+import sys
+from quad_env import _jit_cache
+_jit_cache.stamp_kernels_with_package_sources(sys.argv[1])
+sys.path.insert(0, sys.argv[2])
+from pkg.kernel import scaled
+print("value", scaled(2.0))
+"""
+
+
+def _run_probe(site: Path, cache: Path) -> str:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    out = subprocess.run([sys.executable, "-c", _KERNEL_PROBE, str(site / "pkg"), str(site)],
+                         env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.split("value")[-1].strip()
+
+
+def test_a_cached_kernel_is_recompiled_when_a_module_it_takes_a_constant_from_changes(tmp_path):
+    # numba checks a cached kernel against its own file only: with the package digest in the
+    # source stamp an edit of gain.py (not kernel.py) must still reach the kernel
+    site = tmp_path / "site"
+    pkg = site / "pkg"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "gain.py").write_text("K = 3.0\n")
+    (pkg / "kernel.py").write_text(
+        "import numba\nfrom pkg.gain import K\n\n"
+        "@numba.njit(cache=True)\ndef scaled(x):\n    return K * x\n")
+    cache = tmp_path / "cache"
+    assert _run_probe(site, cache) == "6.0"
+    assert any(cache.rglob("*.nbi"))  # it was cached
+    assert _run_probe(site, cache) == "6.0"
+    # (a new size: Python's own .pyc check reads mtime and size, and this edit comes within
+    # the same second)
+    (pkg / "gain.py").write_text("K = 5.25\n")
+    assert _run_probe(site, cache) == "10.5"
+
+
+def test_the_project_kernels_are_stamped_with_the_digest_of_the_sources():
+    from numba.core import caching
+
+    assert _jit_cache.package_digest() is not None
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
+    assert issubclass(impl._locator_classes[0], _jit_cache._PackageStamped)
+    dirs = {d.name for d in _jit_cache._kernel_dirs()}
+    assert dirs >= {"quad_env", "envs", "sensors", "trajectories", "policies", "laws"}
+    # a plant kernel's cache entry carries the digest
+    from quad_env.plant import _step_serial
+
+    stamp = _step_serial._cache._impl.locator.get_source_stamp()
+    assert stamp[1] == _jit_cache.package_digest()

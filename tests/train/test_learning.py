@@ -319,6 +319,12 @@ def test_asymmetric_sac_actor_ignores_the_privileged_block_critics_read_it_and_i
     obs = venv.reset()
     # the mean head starts at zero: the residual's base exactly
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], 0.0)
+    # and the exploration at log_std_init (SB3's default actor would start at std 1)
+    with th.no_grad():
+        t = th.as_tensor(np.repeat(obs, 500, axis=0))
+        draws = pol.actor(t, deterministic=False).numpy()
+    assert np.std(draws) == pytest.approx(np.exp(-3.0), rel=0.1)  # SACPolicy's default -3
+    assert pol.critic_target.features_extractor.features_dim == venv.observation_space.shape[0]
     model.learn(64)  # moves the head off zero
     other = obs.copy()
     other[:, sl[0]:sl[1]] += 3.0

@@ -62,7 +62,7 @@ train:
 # the velocity step, validation-set selection) with an off-policy learner. The PPO residuals
 # degraded on their own training distribution after 4-8M steps with tiny per-update KL, and the
 # rare catch-up transients where the base leaves room are a small share of each rollout; SAC
-# replays them (a buffer of 1M transitions: the last 87 minutes of flight of the 16 envs) and
+# replays them (a buffer of 1M transitions: the last 83 minutes of flight of the 16 envs) and
 # its critics, twin Q on the full observation with the privileged block
 # (AsymmetricSACPolicy), see what the actor does not. The actor's mean head starts at zero.
 # 16 envs, two gradient steps per vector step (one update per 8 transitions); SB3 flies random
