@@ -17,10 +17,11 @@ acceleration is that of the tilt vector ``theta`` (2,), ``a = g tan|theta| theta
 the tilt's angular acceleration is at most ``alpha_max`` per axis, the largest roll or pitch
 acceleration the rotors can give the true inertia (all rotors on one side at full thrust, the
 others at their minimum: ``2 l (f_max - f_min) / J``; after the paper's 51x inertia jump about 9
-rad/s^2 against 485 before). The tilt limit is kept by a penalty that grows until the limit holds;
-the optimum of a penalized problem is never above the constrained one, so the figure stays a
-lower bound (up to the optimizer finding its minimum). Small-angle kinematics of the tilt, no
-motor lag, altitude hold.
+rad/s^2 against 485 before). SLSQP optimizes the piecewise-constant angular accelerations (as
+bounds) under the tilt limit (as constraints). What it gives is the best catch-up found for that
+model (small-angle tilt kinematics, no motor lag, altitude hold, the collective thrust not taken
+from the torque): a local optimum of a non-convex problem on a time grid, not a bound. A
+controller that gives up altitude, or a finer grid of decisions, can do better.
 """
 
 from __future__ import annotations
@@ -103,11 +104,16 @@ def min_ise_tilt(reference: np.ndarray, start: np.ndarray, dt: float, tilt_max: 
         raise ValueError(f"tilt_max must be below pi/2 rad, got {tilt_max!r}")
     n = ref.shape[0]
     K = _position_map(n, dt)  # also the tilts after each step from the angular accelerations
+    # the tilt at the middle of each step, which sets that step's acceleration (second order in
+    # dt; the tilt at the step's end would lead by half a step)
+    K_mid = np.where(np.arange(n)[None, :] < np.arange(n)[:, None],
+                     dt * dt * (np.arange(n)[:, None] - np.arange(n)[None, :]), 0.0)
+    K_mid[np.diag_indices(n)] = dt * dt / 8.0
     p0 = np.asarray(start, dtype=np.float64).reshape(1, 2)
 
     def parts(u):
-        th = K @ u.reshape(n, 2)
-        h, dh_r = _tan_ratio(np.sqrt((th * th).sum(axis=1)))
+        th = K_mid @ u.reshape(n, 2)
+        h, dh_r = _tan_ratio(np.minimum(np.sqrt((th * th).sum(axis=1)), 1.5))
         return th, h, dh_r, p0 + K @ (gravity * h[:, None] * th) - ref
 
     def cost(u):
@@ -115,29 +121,33 @@ def min_ise_tilt(reference: np.ndarray, start: np.ndarray, dt: float, tilt_max: 
         g_a = 2.0 * dt * (K.T @ e)
         # da/dtheta = g (h I + (h'/r) theta theta^T)
         g_th = gravity * (h[:, None] * g_a + dh_r[:, None] * th * (th * g_a).sum(axis=1)[:, None])
-        return float((e * e).sum() * dt), (K.T @ g_th).ravel()
+        return float((e * e).sum() * dt), (K_mid.T @ g_th).ravel()
 
-    def room(u):  # tilt_max^2 - |theta_k|^2 >= 0
-        th = K @ u.reshape(n, 2)
+    # the tilt limit at the middle and at the end of every step
+    K_lim = np.vstack([K_mid, K])
+
+    def tilt_slack(u):  # tilt_max^2 - |theta|^2 >= 0
+        th = K_lim @ u.reshape(n, 2)
         return tilt_max * tilt_max - (th * th).sum(axis=1)
 
-    def room_jac(u):
-        th = K @ u.reshape(n, 2)
-        return (-2.0 * th[:, None, :] * K[:, :, None]).reshape(n, 2 * n)
+    def tilt_slack_jac(u):
+        th = K_lim @ u.reshape(n, 2)
+        return (-2.0 * th[:, None, :] * K_lim[:, :, None]).reshape(2 * n, 2 * n)
 
     res = minimize(cost, np.zeros(2 * n), jac=True, method="SLSQP",
                    bounds=[(-alpha_max, alpha_max)] * (2 * n),
-                   constraints=[{"type": "ineq", "fun": room, "jac": room_jac}],
+                   constraints=[{"type": "ineq", "fun": tilt_slack, "jac": tilt_slack_jac}],
                    options={"maxiter": 3000, "ftol": 1e-12})
-    th, _, _, e = parts(res.x)
-    return float((e * e).sum() * dt), th, bool(res.success)
+    _, _, _, e = parts(res.x)
+    return float((e * e).sum() * dt), K @ res.x.reshape(n, 2), bool(res.success)
 
 
 def roll_pitch_acceleration_limit(params, inertia=None) -> float:
     """The largest roll or pitch angular acceleration (rad/s^2) the rotors of ``params`` (a
     ``QuadrotorParams``) can give the inertia ``inertia`` (3, 3; default the airframe's): each
-    axis's rotors on one side at full thrust and the others at their minimum, over the smaller
-    diagonal inertia (a bound: the collective thrust and the cross-coupling are ignored)."""
+    axis's rotors on one side at full thrust and the others at their minimum, over that axis's
+    diagonal inertia, the larger of the two axes (the collective thrust and the cross-coupling
+    are ignored)."""
     J = np.asarray(params.inertia if inertia is None else inertia, dtype=np.float64)
     f_max = params.k_f * params.rotor_speed_max**2
     f_min = params.k_f * params.rotor_speed_min**2
@@ -188,19 +198,19 @@ def main(argv: list[str] | None = None) -> int:
           f"({100 * (1 - bound / base):.0f} % below the controller)")
     if a.tilt_dt > 0:
         sc = scenarios.get(a.scenario)
-        true = sc.params_at(t0 + 1e-9)  # the plant just after the step (the J event is at t0)
-        params = sc.base_params
-        alpha = roll_pitch_acceleration_limit(params, true["inertia"])
-        f_all = 4.0 * true["k_f"] * params.rotor_speed_max**2
-        level = math.acos(min(1.0, true["mass"] * params.gravity / f_all))
+        true_params = sc.params_at(t0 + 1e-9)  # just after the step (the J event is at t0)
+        params = sc.base_params.replace(k_f=true_params["k_f"])
+        alpha = roll_pitch_acceleration_limit(params, true_params["inertia"])
+        f_all = 4.0 * params.k_f * params.rotor_speed_max**2
+        altitude_hold_tilt = math.acos(min(1.0, true_params["mass"] * params.gravity / f_all))
         step = max(1, int(round(a.tilt_dt / dt)))
         r = ref[step::step, :2]
-        print(f"  with tilt dynamics (roll/pitch acceleration <= {alpha:.1f} rad/s^2 at the true inertia, "
-              f"steps of {step * dt:g} s):")
-        for label, limit in (("base's tilt limit", tilt), ("altitude-hold limit", level)):
+        print(f"  best catch-up found with tilt dynamics (roll/pitch acceleration <= {alpha:.1f} rad/s^2 "
+              f"at the true inertia, steps of {step * dt:g} s; a local optimum, not a bound):")
+        for label, limit in (("base's tilt limit", tilt), ("altitude-hold limit", altitude_hold_tilt)):
             ise, _, ok = min_ise_tilt(r, pos[0, :2], step * dt, limit, alpha, params.gravity)
             print(f"    {label} {math.degrees(limit):2.0f} deg  ISE {ise:.3f} m^2 s   MSE {ise / a.window:.4f} m^2 "
-                  f"({100 * (1 - ise / base):.0f} % below the controller){'' if ok else '  (not converged)'}")
+                  f"({100 * (ise / base - 1):+.0f} % against the controller){'' if ok else '  (not converged)'}")
     return 0
 
 

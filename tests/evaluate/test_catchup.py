@@ -85,22 +85,29 @@ def _tilt_policy_ise(ref, alpha, hold_steps, ramp_steps):
         + [-alpha] * ramp_steps + [alpha] * ramp_steps
     u[:min(n, len(seq))] = seq[:n]
     K = _position_map(n, TDT)
-    th = K @ u
-    assert np.abs(th).max() <= TILT + 1e-12  # feasible
-    x = K @ (G * np.tan(th))
+    # min_ise_tilt's discretization: each step's acceleration from the tilt at its middle
+    K_mid = np.tril(TDT * TDT * (np.arange(n)[:, None] - np.arange(n)[None, :]), -1) \
+        + np.eye(n) * TDT * TDT / 8.0
+    assert max(np.abs(K @ u).max(), np.abs(K_mid @ u).max()) <= TILT + 1e-12  # feasible
+    x = K @ (G * np.tan(K_mid @ u))
     return float(((x - ref[:, 0]) ** 2 + ref[:, 1] ** 2).sum() * TDT)
 
 
-def test_with_instant_attitude_the_tilt_bound_is_the_point_mass_bound():
+def test_with_a_fast_attitude_the_tilt_model_approaches_the_point_mass_as_the_grid_refines():
+    # decisions are held over a step, so the tilt starts late by about one step: the excess
+    # over the point mass (same grid) is first order in the step and nothing else
     from evaluate.catchup import min_ise_tilt
 
-    ref = _short_line()
-    pm, _ = min_ise(ref, np.zeros(2), TDT, G * math.tan(TILT))
-    # 1000 rad/s^2 reaches the tilt limit within the first step of 0.05 s
-    tilt, th, ok = min_ise_tilt(ref, np.zeros(2), TDT, TILT, 1e3, G)
-    assert ok
-    assert tilt == pytest.approx(pm, rel=0.02)
-    assert np.sqrt((th * th).sum(axis=1)).max() <= TILT * (1 + 1e-6)
+    excess = []
+    for dt in (0.05, 0.025):
+        t = dt * np.arange(1, int(round(1.5 / dt)) + 1)
+        ref = np.stack([5.6 * t, np.zeros_like(t)], axis=1)
+        pm, _ = min_ise(ref, np.zeros(2), dt, G * math.tan(TILT))
+        tilt, th, ok = min_ise_tilt(ref, np.zeros(2), dt, TILT, 1e4, G)
+        assert ok
+        assert np.sqrt((th * th).sum(axis=1)).max() <= TILT * (1 + 1e-6)
+        excess.append(tilt - pm)
+    assert excess[0] > 0.0 and 0.3 < excess[1] / excess[0] < 0.6
 
 
 def test_a_slower_attitude_costs_more_and_the_optimum_beats_feasible_schedules():

@@ -90,8 +90,8 @@ quad_env/RandomTrack-v0:residual-sac:
   curriculum: {steps: !!float 1e6, aggressiveness: [0.5, 1.0]}
   eval_tracks: [validation, figure8-uncertain]
   validation_episodes: 32
-  eval_freq: !!float 4e5
-  checkpoint_freq: !!float 2e5
+  eval_freq: !!float 1e5
+  checkpoint_freq: !!float 1e5
   buffer_size: 1000000
   learning_starts: 2000
   batch_size: 512
