@@ -33,7 +33,6 @@ from pathlib import Path
 __all__ = ["ensure_writable_cache", "cache_dir_is_writable",
            "stamp_kernels_with_package_sources", "package_digest"]
 
-_HERE = Path(__file__).resolve().parent
 # numba maps a kernel to its cache by os.path.abspath of its file (no symlinks resolved)
 _ROOTS: list[str] = [os.path.dirname(os.path.abspath(__file__)),
                      os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
@@ -45,7 +44,7 @@ def _kernel_dirs() -> list[Path]:
     """The package directories whose modules define kernels with ``cache=True``: quad_env's
     and policies' (with their subpackages)."""
     dirs = []
-    for root in (_HERE, _HERE.parent / "policies"):
+    for root in map(Path, _ROOTS):
         if root.is_dir():
             dirs += sorted(p.parent for p in root.rglob("__init__.py"))
     return dirs
