@@ -106,9 +106,7 @@ def min_ise_tilt(reference: np.ndarray, start: np.ndarray, dt: float, tilt_max: 
     K = _position_map(n, dt)  # also the tilts after each step from the angular accelerations
     # the tilt at the middle of each step, which sets that step's acceleration (second order in
     # dt; the tilt at the step's end would lead by half a step)
-    K_mid = np.where(np.arange(n)[None, :] < np.arange(n)[:, None],
-                     dt * dt * (np.arange(n)[:, None] - np.arange(n)[None, :]), 0.0)
-    K_mid[np.diag_indices(n)] = dt * dt / 8.0
+    K_mid = np.tril(K - 0.5 * dt * dt, -1) + np.eye(n) * (dt * dt / 8.0)
     p0 = np.asarray(start, dtype=np.float64).reshape(1, 2)
 
     def parts(u):
@@ -152,6 +150,7 @@ def roll_pitch_acceleration_limit(params, inertia=None) -> float:
     f_max = params.k_f * params.rotor_speed_max**2
     f_min = params.k_f * params.rotor_speed_min**2
     pos = np.asarray(params.rotor_positions, dtype=np.float64)
+
     def largest(arm):  # max |sum arm_i f_i| over f_i in [f_min, f_max]
         up = np.where(arm > 0, arm * f_max, arm * f_min).sum()
         down = np.where(arm < 0, arm * f_max, arm * f_min).sum()

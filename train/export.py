@@ -71,6 +71,10 @@ def mlp_from_sb3(model):
     from stable_baselines3.common.torch_layers import FlattenExtractor
 
     from policies.mlp import MLPPolicy
+    from train.policies import DropSlice
+
+    def dropped(fx):  # the slice an asymmetric actor drops (None: it reads everything)
+        return (fx.start, fx.stop) if isinstance(fx, DropSlice) else None
 
     space = model.action_space
     low, high = np.asarray(space.low, np.float32), np.asarray(space.high, np.float32)
@@ -78,8 +82,6 @@ def mlp_from_sb3(model):
     if getattr(pol, "use_sde", False):
         raise ValueError("policies with gSDE cannot be exported")
     if isinstance(model, sb3.PPO):
-        from train.policies import DropSlice
-
         fx = pol.pi_features_extractor
         if not isinstance(fx, (FlattenExtractor, DropSlice)) or pol.squash_output:
             raise ValueError("only PPO MlpPolicy / AsymmetricMlpPolicy (flatten features, no "
@@ -88,10 +90,8 @@ def mlp_from_sb3(model):
         mean = (pol.action_net.weight.detach().cpu().numpy(), pol.action_net.bias.detach().cpu().numpy())
         log_std = pol.log_std.detach().cpu().numpy()
         return MLPPolicy(hidden, mean, act, "gaussian", low, high, log_std=log_std,
-                         drop=(fx.start, fx.stop) if isinstance(fx, DropSlice) else None)
+                         drop=dropped(fx))
     if isinstance(model, sb3.SAC):
-        from train.policies import DropSlice
-
         actor = pol.actor
         fx = actor.features_extractor
         if not isinstance(fx, (FlattenExtractor, DropSlice)):
@@ -101,7 +101,7 @@ def mlp_from_sb3(model):
         mean = (actor.mu.weight.detach().cpu().numpy(), actor.mu.bias.detach().cpu().numpy())
         log_std = (actor.log_std.weight.detach().cpu().numpy(), actor.log_std.bias.detach().cpu().numpy())
         return MLPPolicy(hidden, mean, act, "squashed-gaussian", low, high, log_std=log_std,
-                         drop=(fx.start, fx.stop) if isinstance(fx, DropSlice) else None)
+                         drop=dropped(fx))
     raise ValueError(f"cannot export {type(model).__name__} (PPO and SAC only)")
 
 

@@ -106,6 +106,13 @@ class _Asymmetric:
         data.pop("share_features_extractor", None)
         return data
 
+    def _zero_if_asked(self, head: nn.Linear) -> None:
+        """Zero the action head (weights and bias) with ``zero_action_init``."""
+        if self.zero_action_init:
+            with th.no_grad():
+                head.weight.zero_()
+                head.bias.zero_()
+
 
 class AsymmetricActorCriticPolicy(_Asymmetric, ActorCriticPolicy):
     """Actor on the observation without ``privileged`` entries, critic on all of it.
@@ -130,10 +137,8 @@ class AsymmetricActorCriticPolicy(_Asymmetric, ActorCriticPolicy):
 
     def _build(self, lr_schedule) -> None:
         super()._build(lr_schedule)
-        if self.zero_action_init:
-            with th.no_grad():
-                self.action_net.weight.zero_()
-                self.action_net.bias.zero_()
+        self._zero_if_asked(self.action_net)
+
 
 class AsymmetricSACPolicy(_Asymmetric, SACPolicy):
     """SAC's policy with the actor on the observation without ``privileged`` entries and the
@@ -150,10 +155,7 @@ class AsymmetricSACPolicy(_Asymmetric, SACPolicy):
             with th.no_grad():
                 actor.log_std.weight.zero_()
                 actor.log_std.bias.fill_(float(self.actor_kwargs["log_std_init"]))
-        if self.zero_action_init:
-            with th.no_grad():
-                actor.mu.weight.zero_()
-                actor.mu.bias.zero_()
+        self._zero_if_asked(actor.mu)
         return actor
 
 
