@@ -81,6 +81,7 @@ __all__ = [
     "initial_state",
     "reset_rows",
     "control_batch",
+    "readonly",
     "control_one",
     "workspace",
     "KERNEL_MODULES",
@@ -243,9 +244,22 @@ def _control_serial(inp, st, g, dt, out, nst, V, M):
 _SCRATCH_V, _SCRATCH_M = workspace()
 
 
+def readonly(gains: np.ndarray) -> np.ndarray:
+    """``gains`` as a read-only array (a view when it is writable). The kernels see the gains
+    read-only on every path: numba types a writable and a read-only array differently, and
+    each kernel that takes the gains would compile twice (``control_one`` alone takes about a
+    minute)."""
+    if not gains.flags.writeable:
+        return gains
+    view = gains.view()
+    view.setflags(write=False)
+    return view
+
+
 def control_batch(inputs, state, gains, dt, out, new_state):
     """Low-level entry (no checks): all arrays float64 C-contiguous; ``new_state`` may be
     ``state``. Parallel over vehicles from ``PARALLEL_MIN_VEHICLES`` on."""
+    gains = readonly(gains)
     if inputs.shape[0] >= PARALLEL_MIN_VEHICLES:
         _threads.run_parallel(inputs.shape[0], _control_parallel, inputs, state, gains, dt, out,
                               new_state)

@@ -267,7 +267,7 @@ class GeometricPolicy:
         self.action_type = action_type
         self.obs_layout = dict(DEFAULT_OBS_LAYOUT if obs_layout is None else obs_layout)
         self._idx, self.obs_dim = _layout_indices(self.obs_layout)
-        self._g = np.ascontiguousarray(gains.pack(self.law, ctrl_dt))
+        self._g = core.readonly(np.ascontiguousarray(gains.pack(self.law, ctrl_dt)))
         o = np.zeros(OUT_DIM)
         o[OUT_MODE] = ACTION_TYPES.index(action_type)
         o[OUT_MAXF] = p.max_thrust

@@ -14,10 +14,12 @@ __version__ = "0.1.0"
 
 # ---- a writable JIT cache before any kernel is defined (read-only installs, see _jit_cache) ----
 from quad_env._jit_cache import ensure_writable_cache as _ensure_writable_cache  # noqa: E402
+from quad_env._jit_cache import serialize_cache_writes as _serialize_cache_writes  # noqa: E402
 from quad_env._jit_cache import stamp_kernels_with_package_sources as _stamp_kernels  # noqa: E402
 
 _ensure_writable_cache()
 _stamp_kernels()  # a cached kernel of other package sources is stale (numba checks its own file)
+_serialize_cache_writes()  # parallel processes that compile the same kernel keep its index whole
 
 # ---- passive OpenMP waiting for numba's threads, before its OpenMP layer loads (threads.py) ----
 from quad_env import threads as _threads  # noqa: E402

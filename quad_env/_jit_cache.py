@@ -19,6 +19,15 @@ source stamp of those packages' kernels, so numba itself treats a kernel cached 
 sources as stale and compiles it again (a few minutes for all of them after any edit: `python
 -m quad_env.warmup`). Nothing is deleted, and a process started before an edit stores its
 kernels under its own (old) digest, which later processes do not accept.
+
+``serialize_cache_writes()`` runs last. Numba stores a kernel's compiled signatures in one index
+per kernel (signature -> data file) and updates it by reading it, picking the first free data
+file name and writing both back, with no lock: two processes that compile different signatures
+of the same kernel at once (parallel test workers, Ray or subprocess workers on a cold cache)
+can both pick the same data file, and the index then sends one signature to the other's machine
+code. The update of this project's kernels (those stamped above) is made under an exclusive
+``flock`` on ``<index>.lock`` beside the index; where no lock can be taken (no ``fcntl``, a
+read-only directory) numba's own update runs as before.
 """
 
 from __future__ import annotations
@@ -31,7 +40,7 @@ import tempfile
 from pathlib import Path
 
 __all__ = ["ensure_writable_cache", "cache_dir_is_writable",
-           "stamp_kernels_with_package_sources", "package_digest"]
+           "stamp_kernels_with_package_sources", "package_digest", "serialize_cache_writes"]
 
 # numba maps a kernel to its cache by os.path.abspath of its file (no symlinks resolved)
 _ROOTS: list[str] = [os.path.dirname(os.path.abspath(__file__)),
@@ -189,4 +198,47 @@ def stamp_kernels_with_package_sources(*extra_roots: str) -> bool:
         _DIGEST = _sources_digest(_ROOTS)
     except (OSError, ValueError):
         _DIGEST = None
+    return True
+
+
+def _is_ours(cache_file) -> bool:
+    """True for the cache file of a kernel stamped by ``_PackageStamped``: its source stamp is
+    ``(numba's stamp, package digest)``."""
+    stamp = getattr(cache_file, "_source_stamp", None)
+    return (_DIGEST is not None and isinstance(stamp, tuple) and len(stamp) == 2
+            and stamp[1] == _DIGEST)
+
+
+def serialize_cache_writes() -> bool:
+    """Make the index update of this project's cached kernels exclusive across processes
+    (idempotent). Returns False when this numba or this platform offers no way to do it."""
+    try:
+        import fcntl
+        from numba.core.caching import IndexDataCacheFile
+    except ImportError:
+        return False
+    save = getattr(IndexDataCacheFile, "save", None)
+    if save is None:
+        return False
+    if getattr(save, "_quad_env_serialized", False):
+        return True
+
+    def locked_save(self, key, data):
+        index_path = getattr(self, "_index_path", None)
+        if index_path is None or not _is_ours(self):
+            return save(self, key, data)
+        try:
+            fd = os.open(index_path + ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+        except OSError:
+            return save(self, key, data)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            # (numba's save reads the index again: under the lock it sees every earlier write)
+            return save(self, key, data)
+        finally:
+            os.close(fd)  # releases the lock
+
+    locked_save._quad_env_serialized = True
+    locked_save.__wrapped__ = save
+    IndexDataCacheFile.save = locked_save
     return True

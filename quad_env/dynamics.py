@@ -168,26 +168,27 @@ def _substeps(x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, h, substeps,
             Sc = _rotor_sums(prm, ncmd_out[0], ncmd_out[1], ncmd_out[2], ncmd_out[3])
     c = 1.0  # decay of the rotor speeds' distance to the command since the period's start
     for _ in range(substeps):
-        S1 = _sums_between(Sc, S0, c) if aero else _NO_SUMS
-        _stage_rhs(aero, x, prm, ncmd_out, const_wrench, wrench, fe, te, wind, S1, k1)
-        for j in range(STATE_DIM):
-            yt[j] = x[j] + 0.5 * h * k1[j]
-        if lagged:
-            _lag_stage(yt, x, ncmd_out, decay_half)
-        Sh = _sums_between(Sc, S0, c * decay_half) if aero else _NO_SUMS
-        _stage_rhs(aero, yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind, Sh, k2)
-        for j in range(STATE_DIM):
-            yt[j] = x[j] + 0.5 * h * k2[j]
-        if lagged:
-            _lag_stage(yt, x, ncmd_out, decay_half)
-        _stage_rhs(aero, yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind, Sh, k3)
-        for j in range(STATE_DIM):
-            yt[j] = x[j] + h * k3[j]
-        if lagged:
-            _lag_stage(yt, x, ncmd_out, decay_full)
+        # The four stages in a loop: the right-hand side is inlined once per variant, not
+        # four times (numba's inlining and typing of the copies took most of a minute of
+        # compile time; the numbers are the same, operation for operation).
+        for stage in range(4):
+            k = scratch[stage]
+            if stage == 0:
+                y = x
+                c_stage = c
+            else:
+                a = 1.0 if stage == 3 else 0.5
+                k_prev = scratch[stage - 1]
+                for j in range(STATE_DIM):
+                    yt[j] = x[j] + a * h * k_prev[j]
+                decay = decay_full if stage == 3 else decay_half
+                if lagged:
+                    _lag_stage(yt, x, ncmd_out, decay)
+                y = yt
+                c_stage = c * decay
+            S = _sums_between(Sc, S0, c_stage) if aero else _NO_SUMS
+            _stage_rhs(aero, y, prm, ncmd_out, const_wrench, wrench, fe, te, wind, S, k)
         c *= decay_full
-        S4 = _sums_between(Sc, S0, c) if aero else _NO_SUMS
-        _stage_rhs(aero, yt, prm, ncmd_out, const_wrench, wrench, fe, te, wind, S4, k4)
         for j in range(S_ROTOR):
             x[j] += (h / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         if lagged:

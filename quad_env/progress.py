@@ -18,9 +18,9 @@ from typing import Callable
 
 __all__ = ["Heartbeat", "jit_cache_is_cold", "COLD_COMPILE_SECONDS", "compile_notice"]
 
-#: wall time of ``python -m quad_env.warmup`` on an empty cache (2-core Xeon VM: 70 s of CPU,
-#: 180 s of wall time measured with other jobs running; numba 0.68): ``(low, high)`` seconds
-COLD_COMPILE_SECONDS = (70, 200)
+#: wall time of ``python -m quad_env.warmup`` on an empty cache (2-core Xeon VM, numba 0.68:
+#: 150 s quiet, 165 s with another job running; December 2026): ``(low, high)`` seconds
+COLD_COMPILE_SECONDS = (100, 240)
 
 _ROOT = Path(__file__).resolve().parent
 #: modules whose kernels every simulation needs (cached as ``<module>.<function>-<line>.py*.nbi``)

@@ -104,6 +104,25 @@ def test_hover_equilibrium(law):
     np.testing.assert_array_equal(st, core.initial_state(1, G))
 
 
+def test_every_path_hands_the_kernels_read_only_gains():
+    # numba types a writable and a read-only array differently: a writable gains vector on one
+    # path would compile the whole controller a second time (about a minute, cold)
+    import policies
+
+    G = GeometricGains.mambo().pack("adaptive")
+    assert G.flags.writeable
+    core.controller_step(hover_inputs(), core.initial_state(1, G), G, 0.005)
+    pol = policies.REGISTRY["adaptive"]()
+    obs = np.zeros((1, pol.obs_dim), dtype=np.float32)
+    for name in ("rotation", "att_ref_rotation"):
+        obs[0, pol.obs_layout[name]] = np.eye(3).ravel()
+    pol.predict(obs)
+    for kernel in (core.control_one, core._control_serial):
+        gains_types = {sig[2] for sig in kernel.signatures}
+        assert gains_types and all(not t.mutable for t in gains_types), gains_types
+    assert G.flags.writeable  # the caller's array is left as it was
+
+
 def test_position_error_tilts_the_right_way():
     # north of the reference -> accelerate south -> thrust (-z body) tilted south -> +pitch
     g = GeometricGains.mambo(saturation_aware=False)

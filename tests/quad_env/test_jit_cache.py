@@ -8,6 +8,7 @@ import shutil
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import quad_env
@@ -84,6 +85,7 @@ def test_shared_temp_dir_owned_by_nobody_else_is_not_trusted(tmp_path, monkeypat
 
 _KERNEL_PROBE = """
 import sys
+import time
 from quad_env import _jit_cache
 _jit_cache.stamp_kernels_with_package_sources(sys.argv[1])
 sys.path.insert(0, sys.argv[2])
@@ -134,3 +136,63 @@ def test_the_project_kernels_are_stamped_with_the_digest_of_the_sources():
 
     stamp = _step_serial._cache._impl.locator.get_source_stamp()
     assert stamp[1] == _jit_cache.package_digest()
+
+
+_SIGNATURE_PROBE = """
+import sys
+import time
+from quad_env import _jit_cache
+_jit_cache.stamp_kernels_with_package_sources(sys.argv[1])
+_jit_cache.serialize_cache_writes()
+sys.path.insert(0, sys.argv[2])
+from pkg.kernel import scaled
+print("calling", flush=True)
+print("value", scaled(int(sys.argv[3])) if sys.argv[3].isdigit() else scaled(float(sys.argv[3])))
+print("hits", sum(scaled.stats.cache_hits.values()), "misses", sum(scaled.stats.cache_misses.values()))
+"""
+
+
+def _signature_probe(site: Path, cache: Path, arg: str) -> subprocess.Popen:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "NUMBA_NUM_THREADS": "1"}
+    return subprocess.Popen([sys.executable, "-c", _SIGNATURE_PROBE, str(site / "pkg"), str(site),
+                             arg], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def test_a_kernels_cache_index_is_updated_under_an_exclusive_lock(tmp_path):
+    """Two processes that compile different signatures of one kernel must not both take the
+    same data file: while another process holds the index's lock, a compile's save waits (no
+    new data file appears) and completes once the lock is released, and a later process then
+    loads both signatures from the cache."""
+    import fcntl
+
+    site = tmp_path / "site"
+    pkg = site / "pkg"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "kernel.py").write_text(
+        "import numba\n\n@numba.njit(cache=True)\ndef scaled(x):\n    return 3 * x\n")
+    cache = tmp_path / "cache"
+    first = _signature_probe(site, cache, "2.0")
+    out, err = first.communicate(timeout=300)
+    assert first.returncode == 0 and "value 6.0" in out, err
+    (index,) = cache.rglob("*.nbi")
+    assert len(list(cache.rglob("*.nbc"))) == 1
+    fd = os.open(str(index) + ".lock", os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        second = _signature_probe(site, cache, "2")  # a new signature (int64)
+        assert second.stdout.readline().strip() == "calling"
+        time.sleep(3.0)  # (compiling this kernel takes a fraction of that)
+        assert second.poll() is None, second.stderr.read()
+        assert len(list(cache.rglob("*.nbc"))) == 1  # its save waits for the lock
+    finally:
+        os.close(fd)
+    out, err = second.communicate(timeout=300)
+    assert second.returncode == 0 and "value 6" in out, err
+    assert len(list(cache.rglob("*.nbc"))) == 2
+    for arg, value in (("2.0", "6.0"), ("2", "6")):
+        third = _signature_probe(site, cache, arg)
+        out, err = third.communicate(timeout=300)
+        assert third.returncode == 0 and f"value {value}\n" in out, err
+        assert "hits 1 misses 0" in out, out  # loaded from the cache, not compiled
