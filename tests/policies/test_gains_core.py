@@ -10,7 +10,8 @@ import pytest
 from quad_env import so3
 from quad_env.params import QuadrotorParams
 
-from policies import adaptation, core, records
+import policies
+from policies import adaptation, core, geometric, records
 from policies.gains import (PAPER_INERTIA_JUMP, GeometricGains, ParameterRanges, c_bound)
 from tests.policies.helpers import attitude_inputs
 
@@ -107,8 +108,6 @@ def test_hover_equilibrium(law):
 def test_every_path_hands_the_kernels_read_only_gains():
     # numba types a writable and a read-only array differently: a writable gains vector on one
     # path would compile the whole controller a second time (about a minute, cold)
-    import policies
-
     G = GeometricGains.mambo().pack("adaptive")
     assert G.flags.writeable
     core.controller_step(hover_inputs(), core.initial_state(1, G), G, 0.005)
@@ -117,8 +116,10 @@ def test_every_path_hands_the_kernels_read_only_gains():
     for name in ("rotation", "att_ref_rotation"):
         obs[0, pol.obs_layout[name]] = np.eye(3).ravel()
     pol.predict(obs)
-    for kernel in (core.control_one, core._control_serial):
-        gains_types = {sig[2] for sig in kernel.signatures}
+    # the entry kernels, which Python calls (loaded from the cache or compiled, their
+    # dispatchers list the signatures; the callees inside them are linked in)
+    for kernel, gains_arg in ((core._control_serial, 2), (geometric._predict_serial, 4)):
+        gains_types = {sig[gains_arg] for sig in kernel.signatures}
         assert gains_types and all(not t.mutable for t in gains_types), gains_types
     assert G.flags.writeable  # the caller's array is left as it was
 
