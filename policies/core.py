@@ -247,8 +247,8 @@ _SCRATCH_V, _SCRATCH_M = workspace()
 def readonly(gains: np.ndarray) -> np.ndarray:
     """``gains`` as a read-only array (a view when it is writable). The kernels see the gains
     read-only on every path: numba types a writable and a read-only array differently, and
-    each kernel that takes the gains would compile twice (``control_one`` alone takes about a
-    minute)."""
+    each kernel that takes the gains would compile twice (``control_one`` alone takes about
+    35 s cold)."""
     if not gains.flags.writeable:
         return gains
     view = gains.view()

@@ -25,9 +25,11 @@ per kernel (signature -> data file) and updates it by reading it, picking the fi
 file name and writing both back, with no lock: two processes that compile different signatures
 of the same kernel at once (parallel test workers, Ray or subprocess workers on a cold cache)
 can both pick the same data file, and the index then sends one signature to the other's machine
-code. The update of this project's kernels (those stamped above) is made under an exclusive
-``flock`` on ``<index>.lock`` beside the index; where no lock can be taken (no ``fcntl``, a
-read-only directory) numba's own update runs as before.
+code; and a load between numba's write of the index and that of the data file can run an old
+data file. The update of this project's kernels (those stamped above) is made under an
+exclusive ``flock`` on ``<index>.lock`` beside the index, their loads under a shared one; where
+no lock can be taken (no ``fcntl``, no lock file, a file system without locks) numba's own save
+and load run as before.
 """
 
 from __future__ import annotations
@@ -209,36 +211,66 @@ def _is_ours(cache_file) -> bool:
             and stamp[1] == _DIGEST)
 
 
+def _lock_fd(index_path: str) -> int | None:
+    """A descriptor of ``<index>.lock`` to flock (None when there is none to be had: a read-only
+    directory and no lock file; a lock file made by another user opens read-only, which flock
+    accepts)."""
+    path = index_path + ".lock"
+    try:
+        return os.open(path, os.O_CREAT | os.O_RDWR, 0o644)
+    except OSError:
+        pass
+    try:
+        return os.open(path, os.O_RDONLY)
+    except OSError:
+        return None
+
+
 def serialize_cache_writes() -> bool:
-    """Make the index update of this project's cached kernels exclusive across processes
-    (idempotent). Returns False when this numba or this platform offers no way to do it."""
+    """Make the index update of this project's cached kernels exclusive across processes, and
+    their loads shared (idempotent). Returns False when this numba or this platform offers no
+    way to do it.
+
+    numba's save writes the index first and the data file after it: a load in another process
+    between the two would find the new index entry and an old data file of the same name (data
+    file names restart at 1 in a stale index), and run it. A load therefore takes the same lock
+    shared. Where no lock can be taken (no lock file, a file system without flock) numba's own
+    save and load run unlocked, as without this."""
     try:
         import fcntl
         from numba.core.caching import IndexDataCacheFile
     except ImportError:
         return False
     save = getattr(IndexDataCacheFile, "save", None)
-    if save is None:
+    load = getattr(IndexDataCacheFile, "load", None)
+    if save is None or load is None:
         return False
     if getattr(save, "_quad_env_serialized", False):
         return True
 
-    def locked_save(self, key, data):
-        index_path = getattr(self, "_index_path", None)
-        if index_path is None or not _is_ours(self):
-            return save(self, key, data)
-        try:
-            fd = os.open(index_path + ".lock", os.O_CREAT | os.O_RDWR, 0o644)
-        except OSError:
-            return save(self, key, data)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
-            # (numba's save reads the index again: under the lock it sees every earlier write)
-            return save(self, key, data)
-        finally:
-            os.close(fd)  # releases the lock
+    def locked(method, mode):
+        def wrapper(self, *args):
+            index_path = getattr(self, "_index_path", None)
+            fd = _lock_fd(index_path) if index_path is not None and _is_ours(self) else None
+            if fd is None:
+                return method(self, *args)
+            try:
+                try:
+                    fcntl.flock(fd, mode)
+                except OSError:  # (no locks on this file system)
+                    return method(self, *args)
+                # (numba's save reads the index again: under the lock it sees every earlier
+                # write)
+                return method(self, *args)
+            finally:
+                os.close(fd)  # releases the lock
 
-    locked_save._quad_env_serialized = True
-    locked_save.__wrapped__ = save
-    IndexDataCacheFile.save = locked_save
+        wrapper._quad_env_serialized = True
+        wrapper.__wrapped__ = method
+        wrapper.__name__ = method.__name__
+        wrapper.__doc__ = method.__doc__
+        return wrapper
+
+    IndexDataCacheFile.save = locked(save, fcntl.LOCK_EX)
+    IndexDataCacheFile.load = locked(load, fcntl.LOCK_SH)
     return True

@@ -29,10 +29,10 @@ _CORE_MODULES = [(_ROOT, "rng"), (_ROOT, "dynamics"), (_ROOT / "envs", "task"),
 
 
 def _cache_dirs(src_dir: Path) -> list[Path]:
-    dirs = [src_dir / "__pycache__"]
     env = os.environ.get("NUMBA_CACHE_DIR")
-    if env:
-        dirs.insert(0, Path(env))
+    if env:  # numba then looks nowhere else
+        return [Path(env)]
+    dirs = [src_dir / "__pycache__"]
     try:
         from numba.misc.appdirs import AppDirs
 

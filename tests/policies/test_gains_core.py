@@ -107,7 +107,7 @@ def test_hover_equilibrium(law):
 
 def test_every_path_hands_the_kernels_read_only_gains():
     # numba types a writable and a read-only array differently: a writable gains vector on one
-    # path would compile the whole controller a second time (about a minute, cold)
+    # path would compile the whole controller a second time (about 35 s, cold)
     G = GeometricGains.mambo().pack("adaptive")
     assert G.flags.writeable
     core.controller_step(hover_inputs(), core.initial_state(1, G), G, 0.005)

@@ -140,30 +140,51 @@ def test_the_project_kernels_are_stamped_with_the_digest_of_the_sources():
 
 _SIGNATURE_PROBE = """
 import sys
-import time
+from numba.core.caching import IndexDataCacheFile
 from quad_env import _jit_cache
 _jit_cache.stamp_kernels_with_package_sources(sys.argv[1])
 _jit_cache.serialize_cache_writes()
+locked_save, locked_load = IndexDataCacheFile.save, IndexDataCacheFile.load
+
+def announced(method, word):  # says when the probe's kernel reaches the cache, then goes on
+    def wrapper(self, *args):
+        if self._index_name.startswith("kernel.scaled"):
+            print(word, flush=True)
+        return method(self, *args)
+    return wrapper
+
+IndexDataCacheFile.save = announced(locked_save, "saving")
+IndexDataCacheFile.load = announced(locked_load, "loading")
 sys.path.insert(0, sys.argv[2])
 from pkg.kernel import scaled
-print("calling", flush=True)
-print("value", scaled(int(sys.argv[3])) if sys.argv[3].isdigit() else scaled(float(sys.argv[3])))
-print("hits", sum(scaled.stats.cache_hits.values()), "misses", sum(scaled.stats.cache_misses.values()))
+arg = int(sys.argv[3]) if sys.argv[3].isdigit() else float(sys.argv[3])
+print("value", scaled(arg), flush=True)
+print("hits", sum(scaled.stats.cache_hits.values()), "misses",
+      sum(scaled.stats.cache_misses.values()), flush=True)
 """
 
 
-def _signature_probe(site: Path, cache: Path, arg: str) -> subprocess.Popen:
+def _signature_probe(site: Path, cache: Path, arg: str, log: Path) -> subprocess.Popen:
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "NUMBA_NUM_THREADS": "1"}
     return subprocess.Popen([sys.executable, "-c", _SIGNATURE_PROBE, str(site / "pkg"), str(site),
-                             arg], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             arg], env=env, stdout=subprocess.PIPE, stderr=log.open("w"),
                             text=True)
 
 
-def test_a_kernels_cache_index_is_updated_under_an_exclusive_lock(tmp_path):
+def _wait_for(proc: subprocess.Popen, word: str) -> None:
+    for line in proc.stdout:
+        if line.strip() == word:
+            return
+    raise AssertionError(f"the probe exited ({proc.wait()}) before {word!r}")
+
+
+def test_a_kernels_cache_index_is_updated_under_an_exclusive_lock_and_read_under_a_shared_one(
+        tmp_path):
     """Two processes that compile different signatures of one kernel must not both take the
-    same data file: while another process holds the index's lock, a compile's save waits (no
-    new data file appears) and completes once the lock is released, and a later process then
-    loads both signatures from the cache."""
+    same data file, and a load must not run between numba's write of the index and of the data:
+    while another process holds the index's lock, a compile's save waits (no new data file
+    appears) and, while it holds the lock exclusively, so does a load; both complete once the
+    lock is released, and a later process loads both signatures from the cache."""
     import fcntl
 
     site = tmp_path / "site"
@@ -173,26 +194,37 @@ def test_a_kernels_cache_index_is_updated_under_an_exclusive_lock(tmp_path):
     (pkg / "kernel.py").write_text(
         "import numba\n\n@numba.njit(cache=True)\ndef scaled(x):\n    return 3 * x\n")
     cache = tmp_path / "cache"
-    first = _signature_probe(site, cache, "2.0")
-    out, err = first.communicate(timeout=300)
-    assert first.returncode == 0 and "value 6.0" in out, err
+    log = tmp_path / "probe.log"
+    first = _signature_probe(site, cache, "2.0", log)
+    out, _ = first.communicate(timeout=300)
+    assert first.returncode == 0 and "value 6.0" in out, log.read_text()
     (index,) = cache.rglob("*.nbi")
     assert len(list(cache.rglob("*.nbc"))) == 1
     fd = os.open(str(index) + ".lock", os.O_CREAT | os.O_RDWR, 0o644)
     try:
+        # held shared: loads go on, a save waits
+        fcntl.flock(fd, fcntl.LOCK_SH)
+        compiler = _signature_probe(site, cache, "2", log)  # a new signature (int64)
+        _wait_for(compiler, "saving")
+        time.sleep(1.0)  # (an unlocked save takes milliseconds)
+        assert compiler.poll() is None
+        assert len(list(cache.rglob("*.nbc"))) == 1  # the save waits for the lock
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        out, _ = compiler.communicate(timeout=300)
+        assert compiler.returncode == 0 and "value 6\n" in out, log.read_text()
+        assert len(list(cache.rglob("*.nbc"))) == 2
+        # held exclusively (a save in progress): a load waits
         fcntl.flock(fd, fcntl.LOCK_EX)
-        second = _signature_probe(site, cache, "2")  # a new signature (int64)
-        assert second.stdout.readline().strip() == "calling"
-        time.sleep(3.0)  # (compiling this kernel takes a fraction of that)
-        assert second.poll() is None, second.stderr.read()
-        assert len(list(cache.rglob("*.nbc"))) == 1  # its save waits for the lock
+        loader = _signature_probe(site, cache, "2.0", log)  # cached
+        _wait_for(loader, "loading")
+        time.sleep(1.0)
+        assert loader.poll() is None
     finally:
         os.close(fd)
-    out, err = second.communicate(timeout=300)
-    assert second.returncode == 0 and "value 6" in out, err
-    assert len(list(cache.rglob("*.nbc"))) == 2
+    out, _ = loader.communicate(timeout=300)
+    assert loader.returncode == 0 and "value 6.0\n" in out and "hits 1 misses 0" in out, out
     for arg, value in (("2.0", "6.0"), ("2", "6")):
-        third = _signature_probe(site, cache, arg)
-        out, err = third.communicate(timeout=300)
-        assert third.returncode == 0 and f"value {value}\n" in out, err
+        third = _signature_probe(site, cache, arg, log)
+        out, _ = third.communicate(timeout=300)
+        assert third.returncode == 0 and f"value {value}\n" in out, log.read_text()
         assert "hits 1 misses 0" in out, out  # loaded from the cache, not compiled
