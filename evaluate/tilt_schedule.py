@@ -1,0 +1,155 @@
+"""How much a tilt-limit schedule could take off the figure-8's catch-up: ``python -m
+evaluate.tilt_schedule``.
+
+The adaptive controller's saturation-aware stage bounds the tilt of the commanded thrust
+vector (``GeometricGains.max_tilt``, 30 deg as shipped). After the figure-8's velocity step
+the tilt limit sets how fast the vehicle catches up (``evaluate.catchup``), and above about
+37.5 deg the attitude loop under the 51x inertia jump no longer holds. A residual policy that
+acts on the tilt limit could at best follow a schedule; this flies the shipped configuration
+with the tilt limit chosen at every control step by a schedule (fixed, or raised while the
+position error exceeds a radius), through the public API (``gym.make_vec`` + one
+``policies`` controller per tilt, the controller state passed from one to the next), and
+reports crashes and the total position MSE over ``t >= 10 s``.
+
+It measures room, not a controller: the schedules are evaluated on the track they are chosen
+for (no held-out data), so a best schedule found here is an upper reference for what a learned
+tilt channel could gain on it, not a result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Fixed", "ErrorGated", "fly_schedule", "main"]
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """The tilt limit ``deg`` (degrees) throughout."""
+
+    deg: float
+
+    def tilts(self) -> tuple[float, ...]:
+        return (self.deg,)
+
+    def __call__(self, position_error: np.ndarray) -> float:
+        return self.deg
+
+    def __str__(self) -> str:
+        return f"fixed {self.deg:g} deg"
+
+
+@dataclass(frozen=True)
+class ErrorGated:
+    """``high`` degrees while any vehicle's position error exceeds ``radius`` (m), else
+    ``low`` (the rows of a batch share the gains: the schedule follows the worst row)."""
+
+    high: float
+    low: float
+    radius: float
+
+    def tilts(self) -> tuple[float, ...]:
+        return (self.high, self.low)
+
+    def __call__(self, position_error: np.ndarray) -> float:
+        worst = float(np.max(np.linalg.norm(position_error, axis=1)))
+        return self.high if worst > self.radius else self.low
+
+    def __str__(self) -> str:
+        return f"{self.high:g} deg while |e_p| > {self.radius:g} m, else {self.low:g} deg"
+
+
+def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
+                 scenario: str = "figure8-uncertain", seeds: int = 10, seed: int = 0,
+                 t_start: float = 10.0, **env_kwargs) -> dict:
+    """Fly ``seeds`` vehicles (seeds ``seed``, ``seed + 1``, ...) with the adaptive
+    controller whose tilt limit ``schedule(position_error)`` picks (degrees) at every control
+    step; returns ``crashes``, ``mse_total_mean`` (m^2, over the vehicles that did not crash;
+    nan when all did) and ``crash_times`` (s)."""
+    import gymnasium as gym
+
+    import policies
+    import quad_env  # noqa: F401  (registers the environments)
+    from policies.gains import GeometricGains
+
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    env_kwargs.setdefault("imu", False)
+    envs = gym.make_vec(env_id, num_envs=seeds, vectorization_mode="vector_entry_point",
+                        scenario=scenario, **env_kwargs)
+    try:
+        nominal = policies.make("adaptive", envs).nominal_params
+        by_tilt = {}
+        for deg in schedule.tilts():
+            if not 0.0 < deg <= 90.0:
+                raise ValueError(f"schedule tilts must be in (0, 90] deg, got {deg!r}")
+            gains = GeometricGains.for_airframe(nominal, max_tilt=math.radians(deg))
+            by_tilt[deg] = policies.REGISTRY["adaptive"].for_env(envs, gains=gains)
+        dt = float(envs.unwrapped.ctrl_dt)
+        obs, _ = envs.reset(seed=seed)
+        state = None
+        position_error = np.zeros((seeds, 3))
+        done = np.zeros(seeds, dtype=bool)
+        crashed = np.zeros(seeds, dtype=bool)
+        crash_times = np.full(seeds, np.nan)
+        sq = np.zeros(seeds)
+        count = np.zeros(seeds)
+        k = 0
+        while not done.all():
+            controller = by_tilt[schedule(position_error)]
+            action, state = controller.predict(obs, state)
+            obs, _, term, trunc, info = envs.step(action)
+            k += 1
+            position_error = np.asarray(info["position_error"])
+            live = ~done
+            if k * dt >= t_start - 1e-9:
+                sq[live] += np.sum(position_error[live] ** 2, axis=1)
+                count[live] += 1
+            new_crash = term & live
+            crashed |= new_crash
+            crash_times[new_crash] = k * dt
+            done |= (term | trunc) & live
+    finally:
+        envs.close()
+    mse = np.where(count > 0, sq / np.maximum(count, 1), np.nan)
+    flown = ~crashed
+    return dict(crashes=int(crashed.sum()), crash_times=crash_times,
+                mse_total_mean=float(np.mean(mse[flown])) if flown.any() else math.nan)
+
+
+#: the schedules the CLI flies by default
+DEFAULT_SCHEDULES = (Fixed(30), Fixed(32.5), Fixed(35), Fixed(36), Fixed(37.5), Fixed(40),
+                     ErrorGated(35, 30, 0.5), ErrorGated(35, 30, 2.0), ErrorGated(37.5, 30, 1.0),
+                     ErrorGated(40, 30, 1.0))
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m evaluate.tilt_schedule",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scenario", default="figure8-uncertain")
+    ap.add_argument("--env-id", default="quad_env/Figure8-v0")
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    base = None
+    print(f"{args.scenario}, {args.seeds} seeds, total position MSE over t >= 10 s (m^2):",
+          flush=True)
+    for sch in DEFAULT_SCHEDULES:
+        r = fly_schedule(sch, env_id=args.env_id, scenario=args.scenario, seeds=args.seeds,
+                         seed=args.seed)
+        mse = r["mse_total_mean"]
+        if base is None:
+            base = mse
+        rel = f"{100.0 * (mse / base - 1.0):+.1f} %" if math.isfinite(mse) else "-"
+        first = np.nanmin(r["crash_times"]) if r["crashes"] else math.nan
+        crash = f", first at {first:.1f} s" if r["crashes"] else ""
+        print(f"  {str(sch):42s} crashes {r['crashes']}/{args.seeds}{crash:18s} "
+              f"MSE {mse:.4f} ({rel} against the first row)", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,36 @@
+"""``evaluate.tilt_schedule``: the shipped controller flown with a tilt limit picked per step."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from evaluate.acceptance import fly_vec
+from evaluate.tilt_schedule import ErrorGated, Fixed, fly_schedule
+
+SEEDS = 2
+
+
+def test_the_shipped_tilt_flies_exactly_the_shipped_controller():
+    # (the 30 deg schedule builds its own controller from the airframe: the same configuration)
+    got = fly_schedule(Fixed(30), seeds=SEEDS)
+    ref = fly_vec("quad_env/Figure8-v0", SEEDS, 0, scenario="figure8-uncertain", imu=False)
+    assert got["crashes"] == ref["crashes"] == 0
+    assert got["mse_total_mean"] == ref["mse_total_mean"]
+
+
+def test_an_error_gate_that_never_or_always_opens_is_its_low_or_high_tilt():
+    low = fly_schedule(Fixed(30), seeds=SEEDS)["mse_total_mean"]
+    high = fly_schedule(Fixed(35), seeds=SEEDS)["mse_total_mean"]
+    assert low != high  # the tilt limit is active on this track
+    assert fly_schedule(ErrorGated(35, 30, math.inf), seeds=SEEDS)["mse_total_mean"] == low
+    assert fly_schedule(ErrorGated(35, 30, -1.0), seeds=SEEDS)["mse_total_mean"] == high
+
+
+@pytest.mark.parametrize("deg", [0.0, -5.0, 95.0])
+def test_impossible_tilts_are_refused(deg):
+    with pytest.raises(ValueError, match="tilts"):
+        fly_schedule(Fixed(deg), seeds=1)
+    with pytest.raises(ValueError, match="seeds"):
+        fly_schedule(Fixed(30), seeds=0)
