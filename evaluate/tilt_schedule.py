@@ -7,9 +7,9 @@ the tilt limit sets how fast the vehicle catches up (``evaluate.catchup``), and 
 37.5 deg the attitude loop under the 51x inertia jump no longer holds. A residual policy that
 acts on the tilt limit could at best follow a schedule; this flies the shipped configuration
 with the tilt limit chosen at every control step by a schedule (fixed, or raised while the
-position error exceeds a radius), through the public API (``gym.make_vec`` + one
-``policies`` controller per tilt, the controller state passed from one to the next), and
-reports crashes and the total position MSE over ``t >= 10 s``.
+position error exceeds a radius), per vehicle, through the public API (``gym.make_vec`` + one
+``policies`` controller per tilt; each vehicle's controller state rows go to the controller of
+its tilt at that step), and reports crashes and the total position MSE over ``t >= 10 s``.
 
 It measures room, not a controller: the schedules are evaluated on the track they are chosen
 for (no held-out data), so a best schedule found here is an upper reference for what a learned
@@ -36,8 +36,8 @@ class Fixed:
     def tilts(self) -> tuple[float, ...]:
         return (self.deg,)
 
-    def __call__(self, position_error: np.ndarray) -> float:
-        return self.deg
+    def __call__(self, position_error: np.ndarray) -> np.ndarray:
+        return np.full(position_error.shape[0], float(self.deg))
 
     def __str__(self) -> str:
         return f"fixed {self.deg:g} deg"
@@ -45,8 +45,8 @@ class Fixed:
 
 @dataclass(frozen=True)
 class ErrorGated:
-    """``high`` degrees while any vehicle's position error exceeds ``radius`` (m), else
-    ``low`` (the rows of a batch share the gains: the schedule follows the worst row)."""
+    """Per vehicle: ``high`` degrees while its position error exceeds ``radius`` (m), else
+    ``low``."""
 
     high: float
     low: float
@@ -55,9 +55,9 @@ class ErrorGated:
     def tilts(self) -> tuple[float, ...]:
         return (self.high, self.low)
 
-    def __call__(self, position_error: np.ndarray) -> float:
-        worst = float(np.max(np.linalg.norm(position_error, axis=1)))
-        return self.high if worst > self.radius else self.low
+    def __call__(self, position_error: np.ndarray) -> np.ndarray:
+        return np.where(np.linalg.norm(position_error, axis=1) > self.radius, float(self.high),
+                        float(self.low))
 
     def __str__(self) -> str:
         return f"{self.high:g} deg while |e_p| > {self.radius:g} m, else {self.low:g} deg"
@@ -67,9 +67,11 @@ def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
                  scenario: str = "figure8-uncertain", seeds: int = 10, seed: int = 0,
                  t_start: float = 10.0, **env_kwargs) -> dict:
     """Fly ``seeds`` vehicles (seeds ``seed``, ``seed + 1``, ...) with the adaptive
-    controller whose tilt limit ``schedule(position_error)`` picks (degrees) at every control
-    step; returns ``crashes``, ``mse_total_mean`` (m^2, over the vehicles that did not crash;
-    nan when all did) and ``crash_times`` (s)."""
+    controller whose tilt limit ``schedule(position_error)`` picks for each vehicle (degrees,
+    one per row of the (N, 3) errors) at every control step; returns ``crashes``,
+    ``mse_total`` (N,) and ``mse_total_mean`` (m^2, over the vehicles that did not crash; nan
+    when all did) and ``crash_times`` (s). A vehicle that crashed is not flown on (its env
+    restarts, its rows are left out)."""
     import gymnasium as gym
 
     import policies
@@ -90,9 +92,11 @@ def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
             gains = GeometricGains.for_airframe(nominal, max_tilt=math.radians(deg))
             by_tilt[deg] = policies.REGISTRY["adaptive"].for_env(envs, gains=gains)
         dt = float(envs.unwrapped.ctrl_dt)
-        obs, _ = envs.reset(seed=seed)
-        state = None
-        position_error = np.zeros((seeds, 3))
+        obs, info = envs.reset(seed=seed)
+        any_controller = next(iter(by_tilt.values()))
+        state = any_controller.initial_state(seeds)
+        action = np.zeros((seeds,) + envs.single_action_space.shape, dtype=np.float32)
+        position_error = np.asarray(info["position_error"], dtype=np.float64).reshape(seeds, 3)
         done = np.zeros(seeds, dtype=bool)
         crashed = np.zeros(seeds, dtype=bool)
         crash_times = np.full(seeds, np.nan)
@@ -100,8 +104,16 @@ def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
         count = np.zeros(seeds)
         k = 0
         while not done.all():
-            controller = by_tilt[schedule(position_error)]
-            action, state = controller.predict(obs, state)
+            tilts = np.asarray(schedule(position_error), dtype=np.float64)
+            if tilts.shape != (seeds,) or not np.all(np.isin(tilts[~done], list(by_tilt))):
+                raise ValueError(f"the schedule must return ({seeds},) tilts from its tilts() "
+                                 f"{schedule.tilts()}, got {tilts!r}")
+            for deg, controller in by_tilt.items():
+                rows = np.flatnonzero((tilts == deg) & ~done)
+                if rows.size:
+                    act, new_state = controller.predict(obs[rows], state[rows])
+                    action[rows] = act
+                    state[rows] = new_state
             obs, _, term, trunc, info = envs.step(action)
             k += 1
             position_error = np.asarray(info["position_error"])
@@ -117,7 +129,7 @@ def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
         envs.close()
     mse = np.where(count > 0, sq / np.maximum(count, 1), np.nan)
     flown = ~crashed
-    return dict(crashes=int(crashed.sum()), crash_times=crash_times,
+    return dict(crashes=int(crashed.sum()), crash_times=crash_times, mse_total=mse,
                 mse_total_mean=float(np.mean(mse[flown])) if flown.any() else math.nan)
 
 

@@ -109,36 +109,44 @@ def _run_parts(parts: list[str], prefix: str) -> None:
             PARTS[part](step)
 
 
-def _forward(stream, lines: list[str]) -> None:
+_PRINT_LOCK = threading.Lock()
+
+
+def _forward(stream) -> None:
+    """Print a job's lines as they come, each in one write (two jobs' lines never mix)."""
     for line in stream:
-        print(line.rstrip("\n"), flush=True)
-        lines.append(line)
+        with _PRINT_LOCK:
+            sys.stdout.write(line if line.endswith("\n") else line + "\n")
+            sys.stdout.flush()
 
 
 def _run_jobs(groups: list[list[str]]) -> None:
-    """Each group in a process of its own; their lines are printed as they come."""
+    """Each group in a process of its own; their lines are printed as they come. The first
+    job that fails stops the others."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    procs, readers, outputs = [], [], []
+    procs, readers = [], []
     try:
         for k, group in enumerate(groups):
             cmd = [sys.executable, "-m", "quad_env.warmup", "--parts", ",".join(group),
                    "--prefix", f"[warmup {k + 1}/{len(groups)}]"]
             proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, text=True)
-            lines: list[str] = []
-            reader = threading.Thread(target=_forward, args=(proc.stdout, lines), daemon=True)
+                                    stderr=subprocess.STDOUT, text=True, errors="replace")
+            reader = threading.Thread(target=_forward, args=(proc.stdout,), daemon=True)
             reader.start()
             procs.append(proc)
             readers.append(reader)
-            outputs.append(lines)
-        codes = [proc.wait() for proc in procs]
-    except BaseException:  # an interrupt: stop the jobs too
+        while any(proc.poll() is None for proc in procs):
+            if any(proc.returncode not in (None, 0) for proc in procs):
+                break
+            time.sleep(0.2)
+    finally:  # an interrupt or a failed job: stop the others too
         for proc in procs:
-            proc.kill()
-        raise
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     for reader in readers:
         reader.join(timeout=5.0)
-    failed = [(g, c) for g, c in zip(groups, codes) if c != 0]
+    failed = [(g, p.returncode) for g, p in zip(groups, procs) if p.returncode != 0]
     if failed:
         raise SystemExit("[warmup] failed: " + "; ".join(
             f"parts {','.join(g)} exited with {c}" for g, c in failed))
