@@ -22,48 +22,67 @@ import numpy as np
 
 
 def fly_vec(env_id: str, n: int, seed: int, controller: str = "adaptive", gains=None,
-            **env_kwargs) -> dict:
+            policy_for=None, **env_kwargs) -> dict:
+    """Fly ``n`` vehicles of ``gym.make_vec(env_id, **env_kwargs)`` (seeds ``seed``,
+    ``seed + 1``, ...) with ``controller`` (``gains``: its configuration, default the airframe's)
+    until every episode ended; a vehicle that crashed is not flown on (its env restarts, its
+    rows are left out of the figures).
+
+    ``policy_for(envs)``, when given, returns ``act(obs, state, position_error, done) ->
+    (action, state)`` that replaces ``controller.predict(obs, state)`` (``state`` starts as None;
+    ``position_error`` (n, 3) m, of the last step, at first of the reset); ``state`` must keep the
+    controller's layout (the final ``m_hat`` is read from it).
+
+    Returns ``n``, ``crashes``, ``reasons``, ``first_crash_time`` and ``crash_times`` (s),
+    ``mse_total`` (n,) (m^2, over ``t >= 10 s``), ``mse_total_mean`` / ``mse_total_max`` over the
+    vehicles that did not crash (nan when all did) and ``m_hat_final`` (kg)."""
     import gymnasium as gym
 
     import policies
     import quad_env  # noqa: F401
 
     envs = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **env_kwargs)
-    ctrl = policies.make(controller, envs) if gains is None else \
-        policies.REGISTRY[controller].for_env(envs, gains=gains)
-    obs, info = envs.reset(seed=seed)
-    dt = float(envs.unwrapped.ctrl_dt) if hasattr(envs.unwrapped, "ctrl_dt") else 0.005
-    state = None
-    done = np.zeros(n, dtype=bool)
-    crashed = np.zeros(n, dtype=bool)
-    reasons: list[str] = []
-    crash_t = np.full(n, np.nan)
-    sq = np.zeros(n)
-    cnt = np.zeros(n)
-    k = 0
-    m_hat = np.full(n, np.nan)
-    while not done.all():
-        action, state = ctrl.predict(obs, state)
-        obs, r, term, trunc, info = envs.step(action)
-        k += 1
-        t = k * dt
-        pe = np.asarray(info["position_error"])
-        live = ~done
-        if t >= 10.0 - 1e-9:
-            sq[live] += np.sum(pe[live] ** 2, axis=1)
-            cnt[live] += 1
-        ended = (term | trunc) & live
-        newly_crashed = term & live
-        crashed |= newly_crashed
-        crash_t[newly_crashed] = t
-        if newly_crashed.any():
-            reasons += [str(x) for x in np.asarray(info["termination"])[newly_crashed]]
-        m_hat[ended] = ctrl.diagnostics(state)["m_hat"][ended]
-        done |= ended
-    envs.close()
+    try:
+        ctrl = policies.make(controller, envs) if gains is None else \
+            policies.REGISTRY[controller].for_env(envs, gains=gains)
+        act = (policy_for(envs) if policy_for is not None
+               else lambda obs, state, position_error, done: ctrl.predict(obs, state))
+        obs, info = envs.reset(seed=seed)
+        dt = float(envs.unwrapped.ctrl_dt) if hasattr(envs.unwrapped, "ctrl_dt") else 0.005
+        state = None
+        pe = np.asarray(info.get("position_error", np.zeros((n, 3))), dtype=np.float64)
+        done = np.zeros(n, dtype=bool)
+        crashed = np.zeros(n, dtype=bool)
+        reasons: list[str] = []
+        crash_t = np.full(n, np.nan)
+        sq = np.zeros(n)
+        cnt = np.zeros(n)
+        k = 0
+        m_hat = np.full(n, np.nan)
+        while not done.all():
+            action, state = act(obs, state, pe, done)
+            obs, r, term, trunc, info = envs.step(action)
+            k += 1
+            t = k * dt
+            pe = np.asarray(info["position_error"])
+            live = ~done
+            if t >= 10.0 - 1e-9:
+                sq[live] += np.sum(pe[live] ** 2, axis=1)
+                cnt[live] += 1
+            ended = (term | trunc) & live
+            newly_crashed = term & live
+            crashed |= newly_crashed
+            crash_t[newly_crashed] = t
+            if newly_crashed.any():
+                reasons += [str(x) for x in np.asarray(info["termination"])[newly_crashed]]
+            m_hat[ended] = ctrl.diagnostics(state)["m_hat"][ended]
+            done |= ended
+    finally:
+        envs.close()
     mse = np.where(cnt > 0, sq / np.maximum(cnt, 1), np.nan)
     return dict(n=n, crashes=int(crashed.sum()), reasons=sorted(set(reasons)),
                 first_crash_time=float(np.nanmin(crash_t)) if crashed.any() else math.nan,
+                crash_times=crash_t, mse_total=mse,
                 mse_total_mean=float(np.nanmean(np.where(crashed, np.nan, mse)))
                 if (~crashed).any() else math.nan,
                 mse_total_max=float(np.nanmax(np.where(crashed, np.nan, mse)))

@@ -65,45 +65,34 @@ class ErrorGated:
 
 def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
                  scenario: str = "figure8-uncertain", seeds: int = 10, seed: int = 0,
-                 t_start: float = 10.0, **env_kwargs) -> dict:
+                 **env_kwargs) -> dict:
     """Fly ``seeds`` vehicles (seeds ``seed``, ``seed + 1``, ...) with the adaptive
     controller whose tilt limit ``schedule(position_error)`` picks for each vehicle (degrees,
-    one per row of the (N, 3) errors) at every control step; returns ``crashes``,
-    ``mse_total`` (N,) and ``mse_total_mean`` (m^2, over the vehicles that did not crash; nan
-    when all did) and ``crash_times`` (s). A vehicle that crashed is not flown on (its env
-    restarts, its rows are left out)."""
-    import gymnasium as gym
-
+    one per row of the (N, 3) errors) at every control step; returns
+    ``evaluate.acceptance.fly_vec``'s figures (``crashes``, ``crash_times``, ``mse_total``,
+    ``mse_total_mean``, ...)."""
     import policies
-    import quad_env  # noqa: F401  (registers the environments)
+    from evaluate.acceptance import fly_vec
     from policies.gains import GeometricGains
 
     if seeds < 1:
         raise ValueError(f"seeds must be >= 1, got {seeds}")
-    env_kwargs.setdefault("imu", False)
-    envs = gym.make_vec(env_id, num_envs=seeds, vectorization_mode="vector_entry_point",
-                        scenario=scenario, **env_kwargs)
-    try:
+    for deg in schedule.tilts():
+        if not 0.0 < deg <= 90.0:
+            raise ValueError(f"schedule tilts must be in (0, 90] deg, got {deg!r}")
+
+    def policy_for(envs):
         nominal = policies.make("adaptive", envs).nominal_params
         by_tilt = {}
         for deg in schedule.tilts():
-            if not 0.0 < deg <= 90.0:
-                raise ValueError(f"schedule tilts must be in (0, 90] deg, got {deg!r}")
             gains = GeometricGains.for_airframe(nominal, max_tilt=math.radians(deg))
             by_tilt[deg] = policies.REGISTRY["adaptive"].for_env(envs, gains=gains)
-        dt = float(envs.unwrapped.ctrl_dt)
-        obs, info = envs.reset(seed=seed)
-        any_controller = next(iter(by_tilt.values()))
-        state = any_controller.initial_state(seeds)
+        first = next(iter(by_tilt.values()))
         action = np.zeros((seeds,) + envs.single_action_space.shape, dtype=np.float32)
-        position_error = np.asarray(info["position_error"], dtype=np.float64).reshape(seeds, 3)
-        done = np.zeros(seeds, dtype=bool)
-        crashed = np.zeros(seeds, dtype=bool)
-        crash_times = np.full(seeds, np.nan)
-        sq = np.zeros(seeds)
-        count = np.zeros(seeds)
-        k = 0
-        while not done.all():
+
+        def act(obs, state, position_error, done):
+            if state is None:
+                state = first.initial_state(seeds)
             tilts = np.asarray(schedule(position_error), dtype=np.float64)
             if tilts.shape != (seeds,) or not np.all(np.isin(tilts[~done], list(by_tilt))):
                 raise ValueError(f"the schedule must return ({seeds},) tilts from its tilts() "
@@ -111,26 +100,13 @@ def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
             for deg, controller in by_tilt.items():
                 rows = np.flatnonzero((tilts == deg) & ~done)
                 if rows.size:
-                    act, new_state = controller.predict(obs[rows], state[rows])
-                    action[rows] = act
-                    state[rows] = new_state
-            obs, _, term, trunc, info = envs.step(action)
-            k += 1
-            position_error = np.asarray(info["position_error"])
-            live = ~done
-            if k * dt >= t_start - 1e-9:
-                sq[live] += np.sum(position_error[live] ** 2, axis=1)
-                count[live] += 1
-            new_crash = term & live
-            crashed |= new_crash
-            crash_times[new_crash] = k * dt
-            done |= (term | trunc) & live
-    finally:
-        envs.close()
-    mse = np.where(count > 0, sq / np.maximum(count, 1), np.nan)
-    flown = ~crashed
-    return dict(crashes=int(crashed.sum()), crash_times=crash_times, mse_total=mse,
-                mse_total_mean=float(np.mean(mse[flown])) if flown.any() else math.nan)
+                    action[rows], state[rows] = controller.predict(obs[rows], state[rows])
+            return action, state
+
+        return act
+
+    env_kwargs.setdefault("imu", False)
+    return fly_vec(env_id, seeds, seed, scenario=scenario, policy_for=policy_for, **env_kwargs)
 
 
 #: the schedules the CLI flies by default
