@@ -28,8 +28,9 @@ def fly_vec(env_id: str, n: int, seed: int, controller: str = "adaptive", gains=
     until every episode ended; a vehicle that crashed is not flown on (its env restarts, its
     rows are left out of the figures).
 
-    ``policy_for(envs)``, when given, returns ``act(obs, state, position_error, done) ->
-    (action, state)`` that replaces ``controller.predict(obs, state)`` (``state`` starts as None;
+    ``policy_for(envs, ctrl)`` (``ctrl``: the controller built here), when given, returns
+    ``act(obs, state, position_error, done) -> (action, state)`` that replaces
+    ``ctrl.predict(obs, state)`` (``state`` starts as None;
     ``position_error`` (n, 3) m, of the last step, at first of the reset); ``state`` must keep the
     controller's layout (the final ``m_hat`` is read from it).
 
@@ -45,7 +46,7 @@ def fly_vec(env_id: str, n: int, seed: int, controller: str = "adaptive", gains=
     try:
         ctrl = policies.make(controller, envs) if gains is None else \
             policies.REGISTRY[controller].for_env(envs, gains=gains)
-        act = (policy_for(envs) if policy_for is not None
+        act = (policy_for(envs, ctrl) if policy_for is not None
                else lambda obs, state, position_error, done: ctrl.predict(obs, state))
         obs, info = envs.reset(seed=seed)
         dt = float(envs.unwrapped.ctrl_dt) if hasattr(envs.unwrapped, "ctrl_dt") else 0.005

@@ -81,8 +81,8 @@ def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
         if not 0.0 < deg <= 90.0:
             raise ValueError(f"schedule tilts must be in (0, 90] deg, got {deg!r}")
 
-    def policy_for(envs):
-        nominal = policies.make("adaptive", envs).nominal_params
+    def policy_for(envs, base):
+        nominal = base.nominal_params
         by_tilt = {}
         for deg in schedule.tilts():
             gains = GeometricGains.for_airframe(nominal, max_tilt=math.radians(deg))
@@ -106,7 +106,8 @@ def fly_schedule(schedule, *, env_id: str = "quad_env/Figure8-v0",
         return act
 
     env_kwargs.setdefault("imu", False)
-    return fly_vec(env_id, seeds, seed, scenario=scenario, policy_for=policy_for, **env_kwargs)
+    return fly_vec(env_id, seeds, seed, "adaptive", scenario=scenario, policy_for=policy_for,
+                   **env_kwargs)
 
 
 #: the schedules the CLI flies by default

@@ -34,6 +34,7 @@ and load run as before.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import stat
@@ -249,6 +250,7 @@ def serialize_cache_writes() -> bool:
         return True
 
     def locked(method, mode):
+        @functools.wraps(method)
         def wrapper(self, *args):
             index_path = getattr(self, "_index_path", None)
             fd = _lock_fd(index_path) if index_path is not None and _is_ours(self) else None
@@ -259,17 +261,14 @@ def serialize_cache_writes() -> bool:
                     fcntl.flock(fd, mode)
                 except OSError:  # (no locks on this file system)
                     return method(self, *args)
-                # (numba's save reads the index again: under the lock it sees every earlier
-                # write)
                 return method(self, *args)
             finally:
                 os.close(fd)  # releases the lock
 
         wrapper._quad_env_serialized = True
-        wrapper.__wrapped__ = method
-        wrapper.__name__ = method.__name__
-        wrapper.__doc__ = method.__doc__
         return wrapper
+
+    # (numba's save reads the index again inside: under the lock it sees every earlier write)
 
     IndexDataCacheFile.save = locked(save, fcntl.LOCK_EX)
     IndexDataCacheFile.load = locked(load, fcntl.LOCK_SH)

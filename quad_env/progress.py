@@ -18,8 +18,8 @@ from typing import Callable
 
 __all__ = ["Heartbeat", "jit_cache_is_cold", "COLD_COMPILE_SECONDS", "compile_notice"]
 
-#: wall time of ``python -m quad_env.warmup`` on an empty cache (2-core Xeon VM, numba 0.68:
-#: 150 s quiet, 165 s with another job running; December 2026): ``(low, high)`` seconds
+#: wall time of ``python -m quad_env.warmup`` on an empty cache (2-core Xeon VM, numba 0.68,
+#: December 2026: two jobs 112-146 s, one process 150-204 s): ``(low, high)`` seconds
 COLD_COMPILE_SECONDS = (100, 240)
 
 _ROOT = Path(__file__).resolve().parent
