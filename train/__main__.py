@@ -102,9 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="YAML key to use (default: ENV:MODE, then ENV, then default:MODE), e.g. "
                         "quad_env/RandomTrack-v0:residual-command")
     p.add_argument("--numba-threads", type=positive_int, default=None,
-                   help="threads of the compiled env kernels (numba.set_num_threads; default 1: "
-                        "PPO alternates env stepping and updates, and on a shared machine one "
-                        "thread each avoids OpenMP waiting on a busy core)")
+                   help="threads of the compiled env kernels (default: every core; each kernel "
+                        "takes no more than the free cores)")
     p.add_argument("--out", default=None, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue the newest intact checkpoint in --out")
     p.add_argument("--unsafe-allow-pickle", action="store_true",
@@ -133,7 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="episodes (seeds) per randomized evaluation track (default 4; 1 on the others)")
     p.add_argument("--max-wall-time", type=positive_float, default=None,
                    help="wall-clock budget in seconds, counted over resumes (checkpoint and stop when spent)")
-    p.add_argument("--threads", type=positive_int, default=None, help="torch threads (default 1)")
+    p.add_argument("--threads", type=positive_int, default=None,
+                   help="torch threads, fixed (default: chosen per phase, 1 in rollouts and the "
+                        "free cores in PPO's updates; train.callbacks.PhaseThreads)")
     p.add_argument("--device", default=None, help="torch device (default cpu)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=nonnegative_int, default=None)
@@ -204,7 +205,8 @@ def resolve(args: argparse.Namespace):
         "residual_gate": list(args.residual_gate) if args.residual_gate else None,
         "checkpoint_freq": args.checkpoint_freq, "eval_freq": args.eval_freq,
         "eval_episodes": args.eval_episodes, "max_wall_time": args.max_wall_time,
-        "threads": args.threads, "device": args.device, "verbose": args.verbose,
+        "threads": args.threads, "numba_threads": args.numba_threads, "device": args.device,
+        "verbose": args.verbose,
         "eval_tracks": [t.strip() for t in args.eval_tracks.split(",") if t.strip()]
         if args.eval_tracks else None,
         "progress_bar": False if args.no_progress else None,
@@ -215,8 +217,8 @@ def resolve(args: argparse.Namespace):
         if not os.path.isfile(os.path.join(args.out, "config.yml")):
             fail(PROG, f"argument --out: {args.out} is not a run folder (no config.yml) to --resume")
         cfg = read_config(args.out)
-        for k in ("timesteps", "max_wall_time", "threads", "device", "verbose", "progress_bar",
-                  "checkpoint_freq", "eval_freq"):
+        for k in ("timesteps", "max_wall_time", "threads", "numba_threads", "device", "verbose",
+                  "progress_bar", "checkpoint_freq", "eval_freq"):
             if overrides.get(k) is not None:
                 setattr(cfg, k, overrides[k])
         return cfg
@@ -282,9 +284,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{PROG}: error: {e}", file=sys.stderr, flush=True)
             return 1
     cfg = resolve(args)
-    import numba
-
-    numba.set_num_threads(max(1, min(args.numba_threads or 1, numba.config.NUMBA_NUM_THREADS)))
     try:
         summary = train(cfg, resume=args.resume, command=command,
                         unsafe_allow_pickle=args.unsafe_allow_pickle)

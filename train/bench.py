@@ -2,7 +2,8 @@
 the SB3 adapter) against the same env as SB3's ``DummyVecEnv`` of single envs.
 
     python -m train.bench [--env ID] [--n-envs 16,64] [--steps N] [--residual BASE] [--json FILE]
-    python -m train.bench --entries KEY1,KEY2 [--rounds 2] [--updates 2] [--numba-threads 1]
+    python -m train.bench --entries KEY1,KEY2 [--rounds 2] [--updates 2] [--threads K]
+                          [--numba-threads K]
 
 For each N it times ``PPO.learn`` (same hyperparameters both ways: ``n_steps = 4096 / N``,
 batch 1024, 5 epochs, 64x64 MLP, one torch thread) and, separately, the bare stepping rate with
@@ -13,7 +14,10 @@ random actions (no learning). Figures are env steps per second (all sub-envs tog
 policy, n_envs, n_steps, batch size and epochs), alternately (``--rounds`` times each, so that
 the load of a shared machine hits both alike): env steps per second seen by PPO over
 ``--updates`` rollout+update cycles after one warm-up cycle, with the split of the time
-between collecting rollouts (env + policy inference) and the update.
+between collecting rollouts (env + policy inference) and the update. Its threads are those of
+``python -m train``: by default chosen per phase (``train.callbacks.PhaseThreads``: torch on one
+thread and the env kernels on every core in rollouts, torch on the free cores in updates);
+``--threads`` / ``--numba-threads`` fix them.
 """
 
 from __future__ import annotations
@@ -92,18 +96,18 @@ def bench(env_id: str = "quad_env/RandomTrack-v0", n_envs=(16, 64), steps: int =
 
 
 def _entry_rate(key: str, updates: int, torch_threads: int, hp: dict | None = None,
-                config_file: str | None = None) -> dict:
+                config_file: str | None = None, numba_threads: int = 0) -> dict:
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     import train.policies  # noqa: F401 (the AsymmetricMlpPolicy alias)
     from train.config import build_config
     from train.envs import make_sb3_vec
     from train.run import _algo_kwargs
 
-    import torch
+    from train.callbacks import set_threads
 
-    torch.set_num_threads(torch_threads)
+    thread_cbs, threads_note = set_threads(torch_threads, numba_threads, on_policy=True)
     residual = "adaptive" if "residual" in key.split(":")[-1] else None
     cfg = build_config(algo="ppo", env_id=key.split(":")[0], residual=residual, entry=key,
                        config_file=config_file,
@@ -134,32 +138,36 @@ def _entry_rate(key: str, updates: int, torch_threads: int, hp: dict | None = No
 
     model = PPO(cfg.policy, venv, seed=0, verbose=0, device="cpu", **kw)
     per = model.n_steps * cfg.n_envs
-    model.learn(per)  # warm-up: one rollout and one update (JIT, allocations)
+    model.learn(per, callback=CallbackList(list(thread_cbs)))  # warm-up (JIT, allocations)
     clock = Clock()
     t0 = time.perf_counter()
-    model.learn(updates * per, reset_num_timesteps=False, callback=clock)
+    model.learn(updates * per, reset_num_timesteps=False,
+                callback=CallbackList([*thread_cbs, clock]))
     wall = time.perf_counter() - t0
     venv.close()
     return {"entry": key, "n_envs": cfg.n_envs, "n_steps": model.n_steps,
             "batch_size": model.batch_size, "n_epochs": model.n_epochs,
             "samples_per_update": per, "ppo_rate": updates * per / wall,
-            "rollout_share": clock.rollout / wall, "wall": wall}
+            "rollout_share": clock.rollout / wall, "wall": wall, "threads": threads_note}
 
 
-def bench_entries(keys, rounds: int = 2, updates: int = 2, torch_threads: int = 1,
-                  log=print, hp: dict | None = None, config_file: str | None = None) -> list[dict]:
+def bench_entries(keys, rounds: int = 2, updates: int = 2, torch_threads: int = 0,
+                  log=print, hp: dict | None = None, config_file: str | None = None,
+                  numba_threads: int = 0) -> list[dict]:
     """``_entry_rate`` of each entry, alternately, ``rounds`` times (``hp``: algorithm
-    hyperparameter overrides for every entry)."""
+    hyperparameter overrides for every entry; threads as ``train.callbacks.set_threads``,
+    0: chosen per phase as ``python -m train`` does)."""
     rows = []
     for r in range(rounds):
         for key in keys:
-            row = _entry_rate(key, updates, torch_threads, hp, config_file)
+            row = _entry_rate(key, updates, torch_threads, hp, config_file, numba_threads)
             row["round"] = r
             row["loadavg"] = os.getloadavg()[0]
             rows.append(row)
             log(f"[bench] round {r} {key:<45} N={row['n_envs']:<5} {row['samples_per_update']:>6} "
                 f"samples/update  PPO {row['ppo_rate']:>9,.0f} env-steps/s  (rollouts "
-                f"{100 * row['rollout_share']:.0f} % of the time; load {row['loadavg']:.1f})",
+                f"{100 * row['rollout_share']:.0f} % of the time; load {row['loadavg']:.1f}; "
+                f"{row['threads']})",
                 flush=True)
     return rows
 
@@ -175,17 +183,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="comma-separated ppo.yml keys to time as whole training configurations")
     p.add_argument("--rounds", type=int, default=2)
     p.add_argument("--updates", type=int, default=2)
-    p.add_argument("--threads", type=int, default=1, help="torch threads")
-    p.add_argument("--numba-threads", type=int, default=None, help="env kernel threads")
+    p.add_argument("--threads", type=int, default=0,
+                   help="torch threads (--entries; default 0: per phase, as python -m train)")
+    p.add_argument("--numba-threads", type=int, default=0,
+                   help="env kernel threads (default 0: every core)")
     p.add_argument("--config", default=None, help="hyperparameter YAML file for --entries")
     a = p.parse_args(argv)
-    if a.numba_threads:
-        import numba
-
-        numba.set_num_threads(a.numba_threads)
     if a.entries:
         rows = bench_entries(a.entries.split(","), a.rounds, a.updates, a.threads,
-                             config_file=a.config)
+                             config_file=a.config, numba_threads=a.numba_threads)
     else:
         rows = bench(a.env, [int(x) for x in a.n_envs.split(",")], a.steps, a.residual)
     if a.json:

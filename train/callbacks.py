@@ -1,5 +1,5 @@
 """Training callbacks: periodic/signal checkpoints, wall-clock budget, evaluation on the paper
-tracks with tracking metrics, and signal handling."""
+tracks with tracking metrics, signal handling, and the threads of each training phase."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 from train.checkpoint import save_checkpoint, save_model_dir
 from train.tracks import EpisodeMetrics
 
-__all__ = ["StopFlag", "handle_signals", "CheckpointCallback", "TrackEvalCallback", "CurriculumCallback"]
+__all__ = ["StopFlag", "handle_signals", "CheckpointCallback", "TrackEvalCallback", "CurriculumCallback",
+           "PhaseThreads", "set_threads"]
 
 
 class StopFlag:
@@ -288,3 +289,80 @@ class CurriculumCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         return True
+
+
+class PhaseThreads(BaseCallback):
+    """Torch's threads per phase of an on-policy run (``TrainConfig.threads = 0``, the default).
+
+    PPO alternates two phases that want the cores differently:
+
+    - **rollouts**: the env kernels (numba) and the policy's inference (torch) take turns on
+      small batches. Torch's intra-op threads cost more than they give on a 1024 x 100
+      forward pass and keep spinning on the core the env kernel's second thread needs
+      (measured: rollouts 2-3x slower with two torch threads), so torch runs on one thread
+      and the env kernels on the cores (numba's count is set once, by ``set_threads``; each
+      kernel uses no more threads than there are free cores, ``quad_env.threads``, which
+      changes no result);
+    - **updates**: only torch runs (numba's workers wait passively), on minibatches of tens of
+      thousands of samples, so it takes ``cores`` threads.
+
+    The update's count is fixed, not taken from the load: torch's results depend on its thread
+    count (a different summation order), so a count that followed the load would make the
+    same seed train a different policy on a busy machine. On a shared machine ``--threads 1``
+    keeps the updates off a busy core (measured beside a busy process: 24-27k env steps/s
+    with two update threads against 40-44k with one)."""
+
+    def __init__(self, cores: int, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if int(cores) < 1:
+            raise ValueError(f"cores must be >= 1, got {cores!r}")
+        self.cores = int(cores)
+
+    def _on_rollout_start(self) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+
+    def _on_rollout_end(self) -> None:
+        import torch
+
+        torch.set_num_threads(self.cores)
+
+    def _on_training_end(self) -> None:
+        import torch
+
+        torch.set_num_threads(1)
+
+    def _on_step(self) -> bool:
+        return True
+
+
+def set_threads(torch_threads: int, numba_threads: int, on_policy: bool) -> tuple[list, str]:
+    """Set the threads of a training run; returns the callbacks that switch them per phase
+    (``PhaseThreads``, or none) and a one-line description for the log.
+
+    ``torch_threads`` > 0 fixes torch's count for the whole run; 0 chooses it per phase for an
+    on-policy algorithm (``PhaseThreads``) and keeps it at 1 for an off-policy one (SAC's
+    updates are minibatches of a few hundred samples, too small for a second thread).
+    ``numba_threads`` > 0 fixes the env kernels' count; 0 lets them use every core this
+    process may use (``quad_env.threads.max_threads``; each kernel still takes no more threads
+    than there are free cores). Both are capped by what the libraries were started with."""
+    import numba
+    import torch
+
+    from quad_env.threads import max_threads
+
+    if torch_threads < 0 or numba_threads < 0:
+        raise ValueError(f"threads must be >= 0 (0: chosen per phase), got torch {torch_threads!r}, "
+                         f"numba {numba_threads!r}")
+    cores = max_threads()
+    k_numba = max(1, min(int(numba_threads) or cores, int(numba.config.NUMBA_NUM_THREADS)))
+    numba.set_num_threads(k_numba)
+    if torch_threads > 0:
+        torch.set_num_threads(int(torch_threads))
+        return [], f"torch {torch.get_num_threads()} thread(s), env kernels {k_numba}"
+    torch.set_num_threads(1)
+    if not on_policy:
+        return [], f"torch 1 thread, env kernels {k_numba}"
+    return [PhaseThreads(cores)], (f"rollouts: torch 1 thread, env kernels {k_numba}; updates: "
+                                   f"torch {cores} threads")

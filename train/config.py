@@ -107,7 +107,8 @@ class TrainConfig:
     max_wall_time: float | None = None  # seconds; stop (and save) when exceeded
     progress_bar: bool = True
     device: str = "cpu"
-    threads: int = 1  # torch intra-op threads
+    threads: int = 0  # torch intra-op threads; 0: 1 in rollouts, the free cores in PPO's updates
+    numba_threads: int = 0  # env kernel threads; 0: every core (train.callbacks.set_threads)
     verbose: int = 1
 
     @property

@@ -105,7 +105,7 @@ def _versions() -> dict:
 
     return {"python": platform.python_version(), "torch": torch.__version__,
             "stable_baselines3": stable_baselines3.__version__, "gymnasium": gymnasium.__version__,
-            "numpy": numpy.__version__, "cpus": os.cpu_count(), "torch_threads": torch.get_num_threads()}
+            "numpy": numpy.__version__, "cpus": os.cpu_count()}
 
 
 #: ``eval_tracks`` entry of the held-out validation set (``_eval_spec``)
@@ -207,17 +207,24 @@ def train(cfg: TrainConfig, *, resume: bool = False, callbacks: list | None = No
     creates the folder. ``--resume`` verifies each checkpoint's manifest and falls back to the
     newest intact one, saying which it skipped and why; ``FileNotFoundError`` (one line) when
     none is intact. ``cfg.timesteps`` is rounded up to whole rollouts (said when it changes)."""
-    import torch
 
     import train.policies  # noqa: F401 (registers the AsymmetricMlpPolicy alias)
     from train.checkpoint import find_checkpoint
     from train.export import policy_meta
     from train.lock import RunLock
 
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    from train.callbacks import set_threads
+
     log = log or _print
-    torch.set_num_threads(max(1, int(cfg.threads)))
     out = Path(cfg.out)
     Algo = algo_class(cfg.algo)
+    thread_cbs, threads_note = set_threads(int(cfg.threads), int(cfg.numba_threads),
+                                           issubclass(Algo, OnPolicyAlgorithm))
+    if cfg.verbose:
+        log(f"[train] threads: {threads_note}")
+    callbacks = [*thread_cbs, *(callbacks or [])]
     kwargs = _algo_kwargs(cfg)
     gamma = float(kwargs.get("gamma", 0.99))
 
@@ -244,7 +251,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, callbacks: list | None = No
         if not resume:
             lock = RunLock(out, command=command, log=log).acquire()
         return _learn(cfg, model, venv, out, ckpt, prior, start_steps, gamma, callbacks, command,
-                      log, policy_meta(cfg))
+                      log, policy_meta(cfg), threads_note)
     finally:
         if lock is not None:
             lock.release()
@@ -315,7 +322,7 @@ def _build(cfg: TrainConfig, Algo, kwargs: dict, gamma: float, ckpt, prior: dict
 
 
 def _learn(cfg: TrainConfig, model, venv, out: Path, ckpt, prior: dict, start_steps: int,
-           gamma: float, callbacks, command, log, pmeta: dict) -> dict:
+           gamma: float, callbacks, command, log, pmeta: dict, threads_note: str = "") -> dict:
     from stable_baselines3.common.callbacks import CallbackList
 
     from train.callbacks import CheckpointCallback, StopFlag, handle_signals
@@ -367,17 +374,20 @@ def _learn(cfg: TrainConfig, model, venv, out: Path, ckpt, prior: dict, start_st
         try:
             ck.save(f"exception {type(e).__name__}")
         finally:
-            _finish(model, cfg, out, history, status, start_steps, wall_before, t0, command, pmeta)
+            _finish(model, cfg, out, history, status, start_steps, wall_before, t0, command, pmeta,
+                    threads_note)
         raise
     if ck.stop_reason:
         status = f"stopped ({ck.stop_reason})"
     elif remaining > 0 and ck.last_saved != model.num_timesteps:
         ck.save("final")
-    return _finish(model, cfg, out, history, status, start_steps, wall_before, t0, command, pmeta)
+    return _finish(model, cfg, out, history, status, start_steps, wall_before, t0, command, pmeta,
+                    threads_note)
 
 
 def _finish(model, cfg: TrainConfig, out: Path, history: list, status: str, start_steps: int,
-            wall_before: float, t0: float, command: str | None, pmeta: dict | None = None) -> dict:
+            wall_before: float, t0: float, command: str | None, pmeta: dict | None = None,
+            threads_note: str = "") -> dict:
     session = time.monotonic() - t0
     save_model_dir(model, out / ".final", policy_meta=pmeta)
     # the final model beside the config (each file replaced atomically; the manifest last)
@@ -402,6 +412,7 @@ def _finish(model, cfg: TrainConfig, out: Path, history: list, status: str, star
         "history": history,
         "obs_dim": int(model.observation_space.shape[0]),
         "versions": _versions(),
+        "threads": threads_note,
     }
     write_json_atomic(out / "run.json", summary)
     print(f"[train] {status}: {steps} steps, {summary['wall_time']:.0f} s wall; saved {out} "

@@ -209,6 +209,13 @@ def _trial_summary(run_dir: Path) -> dict:
             "status": run["status"], **last}
 
 
+def _fix_threads(cfg, threads: dict) -> None:
+    """A trial trains on the threads its worker was given (``set_worker_threads``: the trial's
+    CPUs), fixed for both phases: trials share the machine."""
+    cfg.threads = threads.get("torch_threads", cfg.threads)
+    cfg.numba_threads = threads.get("numba_threads", cfg.numba_threads)
+
+
 def run_trial(params: dict, sweep: dict, report: Callable[[dict], None] | None = None) -> dict:
     """One trial (the Ray Tune function trainable; also callable without Ray, with ``report``).
 
@@ -243,7 +250,7 @@ def run_trial(params: dict, sweep: dict, report: Callable[[dict], None] | None =
             write_text(config_file, sweep["config_text"])
         config_file = str(config_file)
     cfg = build_trial_config(sweep["base"], params, run_dir, config_file)
-    cfg.threads = threads.get("torch_threads", cfg.threads)
+    _fix_threads(cfg, threads)
     state = _run_state(run_dir)
     if state != "new":
         stored = read_config(run_dir)
@@ -257,7 +264,8 @@ def run_trial(params: dict, sweep: dict, report: Callable[[dict], None] | None =
         resume = state == "resumable"
         if resume:
             cfg = read_config(run_dir)
-            cfg.threads, cfg.progress_bar = threads.get("torch_threads", cfg.threads), False
+            _fix_threads(cfg, threads)
+            cfg.progress_bar = False
         reporter = _make_reporter(report, {"trial": key, **threads})
         command = train_command(sweep["base"], params) or f"python -m train sweep ({key})"
         summary = train(cfg, resume=resume, callbacks=[reporter], command=command)
