@@ -17,7 +17,8 @@ and figure-8, the whole flight otherwise), final position error, crash (terminat
 time limit), control effort (time-mean collective thrust in N and RMS body torque in N m, from
 the applied wrench), smoothness (mean step-to-step action change ``|a_t - a_{t-1}|`` in the
 policy's own action units, and the rate at which the applied roll/pitch torque flips sign from
-one env step (decision) to the next). Reported as the mean (and standard deviation) over the episodes that did
+one env step (decision) to the next, between torques above round-off level,
+``train.tracks.EpisodeMetrics.FLIP_TORQUE_FLOOR``). Reported as the mean (and standard deviation) over the episodes that did
 not crash, with the crash rate beside it.
 
 Outputs in ``--out`` (default ``results/compare``): ``compare.md``, ``compare.csv``,

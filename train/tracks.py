@@ -105,8 +105,16 @@ class EpisodeMetrics:
     change ``mean_k |a_t,k - a_{t-1},k|`` (in the env's action units, per decision; from the
     actions given to ``add_batch``) and the torque sign-flip rate (the fraction of consecutive
     env steps (decisions; one control period unless ``action_repeat``) on which the applied roll
-    or pitch torque (the last period's) changes sign, averaged over the two
-    axes: about 1 in a bang-bang limit cycle, near 0 in smooth flight)."""
+    or pitch torque (the last period's) changes sign between two values of at least
+    ``FLIP_TORQUE_FLOOR`` in magnitude, averaged over the two axes: about 1 in a bang-bang limit
+    cycle, near 0 in smooth flight)."""
+
+    #: N m: torques below this do not count in the sign-flip rate. A controller at rest on its
+    #: equilibrium applies torques at round-off level (1e-12 N m) whose sign is noise; a
+    #: limit cycle worth the name swings by milli-newton-metres (the shipped scratch policy:
+    #: RMS 4-7 mN m on the Mambo, whose roll authority is about 28 mN m after the paper's
+    #: inertia jump, 2x the nominal)
+    FLIP_TORQUE_FLOOR = 1e-5
 
     def __init__(self, n: int, t_start: float = 0.0) -> None:
         self.n = n
@@ -168,7 +176,9 @@ class EpisodeMetrics:
             self.torque_sq[act] += np.sum(w[act, 1:] ** 2, axis=1)
             self.steps[act] += 1
             if self.prev_torque is not None:
-                flipped = np.signbit(w[:, 1:3]) != np.signbit(self.prev_torque)
+                floor = self.FLIP_TORQUE_FLOOR
+                flipped = ((np.signbit(w[:, 1:3]) != np.signbit(self.prev_torque))
+                           & (np.abs(w[:, 1:3]) >= floor) & (np.abs(self.prev_torque) >= floor))
                 self.flips[act] += np.mean(flipped[act], axis=1)
                 self.flip_steps[act] += 1
             self.prev_torque = w[:, 1:3].copy()

@@ -52,3 +52,17 @@ def test_the_metrics_stop_with_the_episode():
         m.add_batch(_info(1, torques[k], 0.005 * k), [False], [k == 3], action=actions[k])
     r = m.result()
     assert r["action_change"][0] == 0.0 and r["torque_flip_rate"][0] == 0.0
+
+
+def test_a_torque_at_round_off_level_that_changes_sign_is_not_a_flip():
+    steps = 20
+    sign = np.where(np.arange(steps) % 2 == 0, 1.0, -1.0)
+    actions = np.zeros((steps, 2, 4))
+    torques = np.zeros((steps, 2, 3))
+    # vehicle 0: round-off torques of alternating sign (a controller at rest); vehicle 1: the
+    # same alternation just above the floor
+    torques[:, 0, :2] = 1e-12 * sign[:, None]
+    torques[:, 1, :2] = 1.01 * EpisodeMetrics.FLIP_TORQUE_FLOOR * sign[:, None]
+    r = _fly(actions, torques)
+    assert r["torque_flip_rate"][0] == 0.0
+    assert r["torque_flip_rate"][1] == 1.0
