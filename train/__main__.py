@@ -101,8 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--entry", default=None,
                    help="YAML key to use (default: ENV:MODE, then ENV, then default:MODE), e.g. "
                         "quad_env/RandomTrack-v0:residual-command")
-    p.add_argument("--numba-threads", type=positive_int, default=None,
-                   help="threads of the compiled env kernels (default: every core; each kernel "
+    p.add_argument("--numba-threads", type=nonnegative_int, default=None,
+                   help="threads of the compiled env kernels (default 0: every core; each kernel "
                         "takes no more than the free cores)")
     p.add_argument("--out", default=None, help="run folder")
     p.add_argument("--resume", action="store_true", help="continue the newest intact checkpoint in --out")
@@ -132,9 +132,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="episodes (seeds) per randomized evaluation track (default 4; 1 on the others)")
     p.add_argument("--max-wall-time", type=positive_float, default=None,
                    help="wall-clock budget in seconds, counted over resumes (checkpoint and stop when spent)")
-    p.add_argument("--threads", type=positive_int, default=None,
-                   help="torch threads, fixed (default: chosen per phase, 1 in rollouts and the "
-                        "free cores in PPO's updates; train.callbacks.PhaseThreads)")
+    p.add_argument("--threads", type=nonnegative_int, default=None,
+                   help="torch threads, fixed (default 0: chosen per phase, 1 in rollouts and the "
+                        "process's cores in PPO's updates, kept by --resume; "
+                        "train.callbacks.PhaseThreads)")
     p.add_argument("--device", default=None, help="torch device (default cpu)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=nonnegative_int, default=None)
@@ -191,6 +192,15 @@ def _check_hyperparams(algo: str, hp: dict, source: str) -> None:
             fail(PROG, choice_message(source, k, sorted(params), f"{algo.upper()} hyperparameter"))
 
 
+def _checked_threads(cfg):
+    """``cfg`` with its thread counts checked (they may come from a run folder's config.yml)."""
+    for name in ("threads", "numba_threads", "update_threads"):
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            fail(PROG, f"{name} must be an integer >= 0 (0: chosen per phase), got {v!r}")
+    return cfg
+
+
 def resolve(args: argparse.Namespace):
     """The run's ``TrainConfig``, every argument checked (``SystemExit(2)`` with one line
     naming the bad one) before anything is written."""
@@ -221,7 +231,7 @@ def resolve(args: argparse.Namespace):
                   "progress_bar", "checkpoint_freq", "eval_freq"):
             if overrides.get(k) is not None:
                 setattr(cfg, k, overrides[k])
-        return cfg
+        return _checked_threads(cfg)
     algo = args.algo or "ppo"
     env_id = args.env_id or "quad_env/RandomTrack-v0"
     _check_env_id(env_id)
@@ -262,7 +272,7 @@ def resolve(args: argparse.Namespace):
         if cfg.residual is not None and not isinstance(e, TypeError):
             flag = "--residual-scale/--residual-gate/--include-estimates (or the entry's residual settings)"
         fail(PROG, f"argument {flag}: {cfg.env_id} with {cfg.env_kwargs}: {type(e).__name__}: {e}")
-    return cfg
+    return _checked_threads(cfg)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -16,7 +16,7 @@ the load of a shared machine hits both alike): env steps per second seen by PPO 
 ``--updates`` rollout+update cycles after one warm-up cycle, with the split of the time
 between collecting rollouts (env + policy inference) and the update. Its threads are those of
 ``python -m train``: by default chosen per phase (``train.callbacks.PhaseThreads``: torch on one
-thread and the env kernels on every core in rollouts, torch on the free cores in updates);
+thread and the env kernels on every core in rollouts, torch on the process's cores in updates);
 ``--threads`` / ``--numba-threads`` fix them.
 """
 
@@ -173,6 +173,8 @@ def bench_entries(keys, rounds: int = 2, updates: int = 2, torch_threads: int = 
 
 
 def main(argv: list[str] | None = None) -> int:
+    from train.cli import nonnegative_int
+
     p = argparse.ArgumentParser(prog="python -m train.bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--env", default="quad_env/RandomTrack-v0")
     p.add_argument("--n-envs", default="16,64")
@@ -183,12 +185,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="comma-separated ppo.yml keys to time as whole training configurations")
     p.add_argument("--rounds", type=int, default=2)
     p.add_argument("--updates", type=int, default=2)
-    p.add_argument("--threads", type=int, default=0,
-                   help="torch threads (--entries; default 0: per phase, as python -m train)")
-    p.add_argument("--numba-threads", type=int, default=0,
-                   help="env kernel threads (default 0: every core)")
+    p.add_argument("--threads", type=nonnegative_int, default=0,
+                   help="torch threads of --entries (default 0: per phase, as python -m train)")
+    p.add_argument("--numba-threads", type=nonnegative_int, default=0,
+                   help="env kernel threads (default 0: every core with --entries, numba's "
+                        "setting without)")
     p.add_argument("--config", default=None, help="hyperparameter YAML file for --entries")
     a = p.parse_args(argv)
+    if a.numba_threads and not a.entries:
+        import numba
+
+        numba.set_num_threads(min(a.numba_threads, numba.config.NUMBA_NUM_THREADS))
     if a.entries:
         rows = bench_entries(a.entries.split(","), a.rounds, a.updates, a.threads,
                              config_file=a.config, numba_threads=a.numba_threads)

@@ -337,24 +337,27 @@ class PhaseThreads(BaseCallback):
         return True
 
 
-def set_threads(torch_threads: int, numba_threads: int, on_policy: bool) -> tuple[list, str]:
+def set_threads(torch_threads: int, numba_threads: int, on_policy: bool,
+                update_threads: int = 0) -> tuple[list, str]:
     """Set the threads of a training run; returns the callbacks that switch them per phase
     (``PhaseThreads``, or none) and a one-line description for the log.
 
     ``torch_threads`` > 0 fixes torch's count for the whole run; 0 chooses it per phase for an
-    on-policy algorithm (``PhaseThreads``) and keeps it at 1 for an off-policy one (SAC's
-    updates are minibatches of a few hundred samples, too small for a second thread).
-    ``numba_threads`` > 0 fixes the env kernels' count; 0 lets them use every core this
-    process may use (``quad_env.threads.max_threads``; each kernel still takes no more threads
-    than there are free cores). Both are capped by what the libraries were started with."""
+    on-policy algorithm (``PhaseThreads`` with ``update_threads`` in the updates, 0: the cores
+    this process may use, ``quad_env.threads.max_threads``, which ``QUAD_ENV_NUM_THREADS``
+    lowers) and keeps it at 1 for an off-policy one (SAC's updates are minibatches of a few
+    hundred samples, too small for a second thread). ``numba_threads`` > 0 fixes the env
+    kernels' count; 0 lets them use every core this process may use (each kernel still takes
+    no more threads than there are free cores); numba's count is capped by the
+    ``NUMBA_NUM_THREADS`` it was started with."""
     import numba
     import torch
 
     from quad_env.threads import max_threads
 
-    if torch_threads < 0 or numba_threads < 0:
+    if torch_threads < 0 or numba_threads < 0 or update_threads < 0:
         raise ValueError(f"threads must be >= 0 (0: chosen per phase), got torch {torch_threads!r}, "
-                         f"numba {numba_threads!r}")
+                         f"numba {numba_threads!r}, update {update_threads!r}")
     cores = max_threads()
     k_numba = max(1, min(int(numba_threads) or cores, int(numba.config.NUMBA_NUM_THREADS)))
     numba.set_num_threads(k_numba)
@@ -364,5 +367,6 @@ def set_threads(torch_threads: int, numba_threads: int, on_policy: bool) -> tupl
     torch.set_num_threads(1)
     if not on_policy:
         return [], f"torch 1 thread, env kernels {k_numba}"
-    return [PhaseThreads(cores)], (f"rollouts: torch 1 thread, env kernels {k_numba}; updates: "
-                                   f"torch {cores} threads")
+    k_update = int(update_threads) or cores
+    return [PhaseThreads(k_update)], (f"rollouts: torch 1 thread, env kernels {k_numba}; updates: "
+                                      f"torch {k_update} thread(s)")

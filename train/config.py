@@ -107,8 +107,11 @@ class TrainConfig:
     max_wall_time: float | None = None  # seconds; stop (and save) when exceeded
     progress_bar: bool = True
     device: str = "cpu"
-    threads: int = 0  # torch intra-op threads; 0: 1 in rollouts, the free cores in PPO's updates
+    threads: int = 0  # torch intra-op threads; 0: 1 in rollouts, update_threads in PPO's updates
     numba_threads: int = 0  # env kernel threads; 0: every core (train.callbacks.set_threads)
+    # torch threads of PPO's updates with threads = 0; 0: the process's cores, fixed at the first
+    # session (the count sets torch's summation order, so --resume keeps it)
+    update_threads: int = 0
     verbose: int = 1
 
     @property

@@ -192,7 +192,7 @@ def export(run_dir: str | Path, name: str, *, dest: str | Path | None = None, be
 
         trial = json.loads((run / "sweep_trial.json").read_text(encoding="utf-8"))
         spec = load_spec(run.parents[1] / "sweep.yml")
-        command = train_command(spec.base, trial["params"]) or command
+        command = train_command(spec.base, trial["params"], int(spec.cpus_per_trial)) or command
         sweep = {"name": spec.name, "trial": trial["key"], "params": trial["params"]}
     meta = {
         "name": name,

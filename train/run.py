@@ -203,28 +203,49 @@ def train(cfg: TrainConfig, *, resume: bool = False, callbacks: list | None = No
     One writer per run folder: the run holds ``OUT/train.lock`` (``train.lock.RunLock``) from
     before its first write to the end; a second run on the same folder raises
     ``RunLockedError`` at once, and a lock left by a killed run is taken over with a message.
+    Threads: ``train.callbacks.set_threads`` (per phase by default); the caller's counts are
+    restored on return.
     A fresh run builds its envs and model (so that a bad env id or keyword fails) before it
     creates the folder. ``--resume`` verifies each checkpoint's manifest and falls back to the
     newest intact one, saying which it skipped and why; ``FileNotFoundError`` (one line) when
     none is intact. ``cfg.timesteps`` is rounded up to whole rollouts (said when it changes)."""
-
-    import train.policies  # noqa: F401 (registers the AsymmetricMlpPolicy alias)
-    from train.checkpoint import find_checkpoint
-    from train.export import policy_meta
-    from train.lock import RunLock
-
+    import numba
+    import torch
     from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
+    import train.policies  # noqa: F401 (registers the AsymmetricMlpPolicy alias)
+    from quad_env.threads import max_threads
     from train.callbacks import set_threads
 
     log = log or _print
     out = Path(cfg.out)
     Algo = algo_class(cfg.algo)
-    thread_cbs, threads_note = set_threads(int(cfg.threads), int(cfg.numba_threads),
-                                           issubclass(Algo, OnPolicyAlgorithm))
+    on_policy = issubclass(Algo, OnPolicyAlgorithm)
+    if int(cfg.threads) == 0 and on_policy and int(cfg.update_threads) == 0:
+        cfg.update_threads = max_threads()  # written to config.yml: a resume keeps it
+    elif resume and int(cfg.threads) == 0 and on_policy and cfg.update_threads != max_threads():
+        log(f"[train] resume: PPO's updates keep the run's {cfg.update_threads} torch thread(s) "
+            f"(this process may use {max_threads()} cores)")
+    before = (torch.get_num_threads(), numba.get_num_threads())
+    thread_cbs, threads_note = set_threads(int(cfg.threads), int(cfg.numba_threads), on_policy,
+                                           int(cfg.update_threads))
     if cfg.verbose:
         log(f"[train] threads: {threads_note}")
     callbacks = [*thread_cbs, *(callbacks or [])]
+    try:
+        return _train(cfg, Algo, resume, callbacks, command, unsafe_allow_pickle, log, out,
+                      threads_note)
+    finally:  # the caller's threads as they were
+        torch.set_num_threads(before[0])
+        numba.set_num_threads(before[1])
+
+
+def _train(cfg: TrainConfig, Algo, resume: bool, callbacks: list, command, unsafe_allow_pickle: bool,
+           log, out: Path, threads_note: str) -> dict:
+    from train.checkpoint import find_checkpoint
+    from train.export import policy_meta
+    from train.lock import RunLock
+
     kwargs = _algo_kwargs(cfg)
     gamma = float(kwargs.get("gamma", 0.99))
 

@@ -105,8 +105,8 @@ class EpisodeMetrics:
     change ``mean_k |a_t,k - a_{t-1},k|`` (in the env's action units, per decision; from the
     actions given to ``add_batch``) and the torque sign-flip rate (the fraction of consecutive
     env steps (decisions; one control period unless ``action_repeat``) on which the applied roll
-    or pitch torque (the last period's) changes sign between two values of at least
-    ``FLIP_TORQUE_FLOOR`` in magnitude, averaged over the two axes: about 1 in a bang-bang limit
+    or pitch torque (the last period's) changes sign against its last value of at least
+    ``FLIP_TORQUE_FLOOR`` in magnitude (smaller ones do not count), averaged over the two axes: about 1 in a bang-bang limit
     cycle, near 0 in smooth flight)."""
 
     #: N m: torques below this do not count in the sign-flip rate. A controller at rest on its
@@ -132,7 +132,7 @@ class EpisodeMetrics:
         self.prev_action: np.ndarray | None = None
         self.flips = np.zeros(n)
         self.flip_steps = np.zeros(n)
-        self.prev_torque: np.ndarray | None = None
+        self.prev_sign: np.ndarray | None = None  # (n, 2) last roll/pitch torque sign above the floor
 
     def add(self, i: int, info: dict, terminated: bool = False, truncated: bool = False) -> None:
         if self.done[i]:
@@ -175,13 +175,17 @@ class EpisodeMetrics:
             self.thrust[act] += w[act, 0]
             self.torque_sq[act] += np.sum(w[act, 1:] ** 2, axis=1)
             self.steps[act] += 1
-            if self.prev_torque is not None:
-                floor = self.FLIP_TORQUE_FLOOR
-                flipped = ((np.signbit(w[:, 1:3]) != np.signbit(self.prev_torque))
-                           & (np.abs(w[:, 1:3]) >= floor) & (np.abs(self.prev_torque) >= floor))
+            # sign of each axis' torque, 0 below the floor; a flip is a change against the last
+            # sign above the floor (a reversal through a sub-floor sample counts too)
+            tq = w[:, 1:3]
+            sign = np.where(np.abs(tq) >= self.FLIP_TORQUE_FLOOR, np.sign(tq), 0.0)
+            if self.prev_sign is not None:
+                flipped = (sign != 0.0) & (self.prev_sign != 0.0) & (sign != self.prev_sign)
                 self.flips[act] += np.mean(flipped[act], axis=1)
                 self.flip_steps[act] += 1
-            self.prev_torque = w[:, 1:3].copy()
+                self.prev_sign = np.where(sign != 0.0, sign, self.prev_sign)
+            else:
+                self.prev_sign = sign
         term = np.asarray(terminated, dtype=bool) & act
         end = (term | np.asarray(truncated, dtype=bool)) & act
         self.final[end] = np.linalg.norm(e[end], axis=1)

@@ -102,6 +102,8 @@ def test_a_grid_of_variants_pairs_keys_instead_of_crossing_them(tmp_path):
         "python -m train --algo ppo --env quad_env/RandomTrack-v0 --entry "
         "quad_env/RandomTrack-v0:residual-command --residual adaptive --seed 2 --timesteps 100000000 "
         "--max-wall-time 1800 --threads 1 --numba-threads 1")
+    # a trial's threads: the trial's CPUs, fixed (run_trial's _fix_threads)
+    assert train_command(spec.base, {"seed": 2}, cpus=2).endswith("--threads 2 --numba-threads 2")
     assert train_command(spec.base, {"env_kwargs.randomize.velocity_offset": 1.0}) is None
     assert train_command({**spec.base, "config_file": "my.yml"}, {"seed": 0}).startswith(
         "python -m train --config my.yml --algo ppo")

@@ -74,17 +74,95 @@ def test_by_default_ppo_updates_take_the_cores_and_rollouts_one_torch_thread(
     assert seen["update"] == {2}
     assert seen["summary"]["threads"] == (
         f"rollouts: torch 1 thread, env kernels {min(2, numba.config.NUMBA_NUM_THREADS)}; "
-        "updates: torch 2 threads")
+        "updates: torch 2 thread(s)")
 
 
-def test_the_same_seed_trains_the_same_policy_with_the_default_threads(tmp_path, toy_cfg,
-                                                                        two_cores):
-    params = []
-    for k in range(2):
-        _train_toy(tmp_path / str(k), toy_cfg, sb3.PPO, two_cores)
+def test_the_same_seed_trains_the_same_policy_whatever_the_load(tmp_path, toy_cfg, two_cores):
+    params, updates = [], []
+    for k, free in enumerate((2, 1)):
+        two_cores.setattr(qt, "free_cores", lambda max_age=0.2, f=free: f)
+        seen = _train_toy(tmp_path / str(k), toy_cfg, sb3.PPO, two_cores)
+        updates.append(seen["update"])
         model = sb3.PPO.load(tmp_path / str(k) / "run" / "model.zip", device="cpu")
         params.append(torch.cat([p.detach().flatten() for p in model.policy.parameters()]))
+    assert updates[0] == updates[1] == {2}
     assert torch.equal(params[0], params[1])
+
+
+def test_a_resumed_run_keeps_the_update_threads_of_its_first_session(tmp_path, toy_cfg, two_cores):
+    from train.run import read_config
+
+    _train_toy(tmp_path, toy_cfg, sb3.PPO, two_cores)
+    cfg = read_config(tmp_path / "run")
+    assert cfg.threads == 0 and cfg.update_threads == 2
+    two_cores.setattr(qt, "max_threads", lambda: 1)  # resumed where the process has one core
+    cfg.timesteps = 1280
+    seen = {"update": set()}
+    original = sb3.PPO.train
+
+    def recording_train(self, *a, **k):
+        seen["update"].add(torch.get_num_threads())
+        return original(self, *a, **k)
+
+    two_cores.setattr(sb3.PPO, "train", recording_train)
+    train(cfg, resume=True)
+    assert seen["update"] == {2}
+
+
+def test_train_gives_the_caller_its_threads_back(tmp_path, toy_cfg, two_cores):
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
+    _train_toy(tmp_path, toy_cfg, sb3.PPO, two_cores)
+    assert torch.get_num_threads() == 1 and numba.get_num_threads() == 1
+
+
+def test_sac_updates_stay_on_one_torch_thread(tmp_path, two_cores):
+    toy.register()
+    cfgf = tmp_path / "sac.yml"
+    cfgf.write_text(toy.TOY_SAC_CONFIG)
+    seen = []
+    original = sb3.SAC.train
+
+    def recording_train(self, *a, **k):
+        seen.append(torch.get_num_threads())
+        return original(self, *a, **k)
+
+    two_cores.setattr(sb3.SAC, "train", recording_train)
+    cfg = build_config(algo="sac", env_id=toy.TOY_ID, config_file=str(cfgf),
+                       overrides={"out": str(tmp_path / "sac"), "eval_freq": 0, "progress_bar": False,
+                                  "verbose": 0, "checkpoint_freq": 10_000, "timesteps": 200})
+    s = train(cfg)
+    assert seen and set(seen) == {1}
+    assert s["threads"] == f"torch 1 thread, env kernels {min(2, numba.config.NUMBA_NUM_THREADS)}"
+
+
+@pytest.mark.parametrize("flag, value", [("--threads", "0"), ("--numba-threads", "0")])
+def test_the_command_line_takes_zero_for_chosen_per_phase(tmp_path, toy_cfg, flag, value):
+    from train.__main__ import build_parser, resolve
+
+    args = build_parser().parse_args(["--algo", "ppo", "--env", toy.TOY_ID, "--config", str(toy_cfg),
+                                      "--out", str(tmp_path / "r"), flag, value])
+    cfg = resolve(args)
+    assert cfg.threads == 0 and cfg.numba_threads == 0
+
+
+def test_a_negative_thread_count_in_a_run_folder_is_one_line_error(tmp_path, toy_cfg, capsys):
+    import yaml
+
+    from train.__main__ import main
+
+    run = tmp_path / "r"
+    assert main(["--algo", "ppo", "--env", toy.TOY_ID, "--config", str(toy_cfg), "--out", str(run),
+                 "--timesteps", "256", "--n-envs", "2", "--no-progress", "--verbose", "0",
+                 "--eval-freq", "0"]) == 0
+    cfg = yaml.safe_load((run / "config.yml").read_text())
+    cfg["numba_threads"] = -1
+    (run / "config.yml").write_text(yaml.safe_dump(cfg))
+    with pytest.raises(SystemExit) as e:
+        main(["--out", str(run), "--resume", "--timesteps", "512", "--no-progress"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == "python -m train: error: numba_threads must be an integer >= 0 (0: chosen per phase), got -1"
 
 
 def test_fixed_thread_counts_hold_in_both_phases(tmp_path, toy_cfg, two_cores):

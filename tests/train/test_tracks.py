@@ -66,3 +66,11 @@ def test_a_torque_at_round_off_level_that_changes_sign_is_not_a_flip():
     r = _fly(actions, torques)
     assert r["torque_flip_rate"][0] == 0.0
     assert r["torque_flip_rate"][1] == 1.0
+
+
+def test_a_reversal_through_a_sub_floor_torque_is_one_flip():
+    big = 1e-3
+    torques = np.zeros((5, 1, 3))
+    torques[:, 0, :2] = np.array([big, 1e-12, -big, -big, -1e-12])[:, None]
+    r = _fly(np.zeros((5, 1, 4)), torques)
+    assert r["torque_flip_rate"][0] == 1.0 / 4  # one flip (+ -> -) in four steps

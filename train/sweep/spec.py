@@ -19,10 +19,11 @@ _EXTRA_KEYS = ("entry", "variant")
 #: TrainConfig fields a sweep does not set (the sweep decides them).
 _NOT_SWEPT = ("out", "progress_bar")
 #: Fields that may differ between a run folder's config and the trial's (they do not change results).
-_RUNTIME_FIELDS = ("progress_bar", "verbose", "threads", "numba_threads", "device", "max_wall_time",
-                   "config_file", "out")
+_RUNTIME_FIELDS = ("progress_bar", "verbose", "threads", "numba_threads", "update_threads", "device",
+                   "max_wall_time", "config_file", "out")
 _INT_FIELDS = ("timesteps", "n_envs", "seed", "eval_freq", "checkpoint_freq", "eval_episodes",
-               "validation_episodes", "normalize_freeze", "threads", "numba_threads")
+               "validation_episodes", "normalize_freeze", "threads", "numba_threads",
+               "update_threads")
 _DISTRIBUTIONS = ("uniform", "loguniform", "randint", "choice")
 
 DEFAULT_EVALUATE = {"tracks": ["hover", "helix", "figure8"],

@@ -50,9 +50,10 @@ _FLAGS = {"algo": "--algo", "env_id": "--env", "entry": "--entry", "residual": "
           "checkpoint_freq": "--checkpoint-freq"}
 
 
-def train_command(base: dict, params: dict) -> str | None:
+def train_command(base: dict, params: dict, cpus: int = 1) -> str | None:
     """The ``python -m train`` command that trains the trial ``params`` of a sweep with ``base``
-    (the same configuration: the test builds both), or None when a key has no flag."""
+    (the same configuration: the test builds both) on the trial's ``cpus`` threads (torch and
+    the env kernels, as ``run_trial`` fixes them), or None when a key has no flag."""
     import shlex
 
     merged = _deep_merge(_nested(base), _nested(params))
@@ -69,7 +70,7 @@ def train_command(base: dict, params: dict) -> str | None:
         args += ["--hp", f"{k}={_value_text(hp[k])}"]
     if merged:  # env_kwargs and the like: no flag that sets them whole
         return None
-    return " ".join(shlex.quote(a) for a in args) + " --threads 1 --numba-threads 1"
+    return " ".join(shlex.quote(a) for a in args) + f" --threads {cpus} --numba-threads {cpus}"
 
 
 def config_label(params: dict) -> str:
@@ -267,7 +268,8 @@ def run_trial(params: dict, sweep: dict, report: Callable[[dict], None] | None =
             _fix_threads(cfg, threads)
             cfg.progress_bar = False
         reporter = _make_reporter(report, {"trial": key, **threads})
-        command = train_command(sweep["base"], params) or f"python -m train sweep ({key})"
+        command = (train_command(sweep["base"], params, int(sweep["cpus_per_trial"]))
+                   or f"python -m train sweep ({key})")
         summary = train(cfg, resume=resume, callbacks=[reporter], command=command)
         steps_before = summary["num_timesteps"] - summary["steps_this_session"]
         if not (summary["status"] == "completed" or summary["status"].startswith("stopped (wall-clock")):
