@@ -150,6 +150,28 @@ quad_env/RandomTrack-v0:scratch-ctbr50: &scratch_ctbr50
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[128, 128]), log_std_init=-1.0)"
 
+# From scratch, smooth (session 10): scratch-ctbr50 with the smoothness weight ramped to 2
+# (not 0.5) over the first 10M steps and half of the mid-flight mass/inertia changes at the
+# track's velocity step; best/ chosen on the held-out validation set. A 25-minute pilot (seed
+# 0, two runs at once) hovered without the limit cycle of scratch-ctbr50 (torque sign flips
+# at 24 % of the decisions against 100 %, mean |a_t - a_(t-1)| 0.039 against 0.34, RMS torque
+# 1.5 against 7.4 mN m); with the weight kept at 0.5 the same change of events did not remove it.
+quad_env/RandomTrack-v0:scratch-ctbr50-smooth:
+  <<: *scratch_ctbr50
+  env_kwargs:
+    action_type: ctbr
+    action_repeat: 4
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 1.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 0.5, position: 0.0, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_at_start: 0.5}
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 2.0]}}
+  eval_tracks: [validation, hover, helix-uncertain, figure8-uncertain]
+  eval_freq: !!float 5e6
+  checkpoint_freq: !!float 5e6
+
 # Residual at the command level on the adaptive controller (--residual adaptive): the residual
 # shifts the base's reference acceleration (up to 3 m/s^2 per axis) and yaw rate (1 rad/s)
 # before its attitude loop and allocation, so the base's saturation logic realizes it; the
