@@ -153,9 +153,10 @@ quad_env/RandomTrack-v0:scratch-ctbr50: &scratch_ctbr50
 # From scratch, smooth (session 10): scratch-ctbr50 with the smoothness weight ramped to 2
 # (not 0.5) over the first 10M steps and half of the mid-flight mass/inertia changes at the
 # track's velocity step; best/ chosen on the held-out validation set. A 25-minute pilot (seed
-# 0, two runs at once) hovered without the limit cycle of scratch-ctbr50 (torque sign flips
-# at 24 % of the decisions against 100 %, mean |a_t - a_(t-1)| 0.039 against 0.34, RMS torque
-# 1.5 against 7.4 mN m); with the weight kept at 0.5 the same change of events did not remove it.
+# 0, two runs at once) hovered without the limit cycle of the shipped ppo (scratch-ctbr50 seed
+# 0, re-flown: torque sign flips at 24 % of the decisions against 100 %, mean |a_t - a_(t-1)|
+# 0.039 against 0.34, RMS torque 1.5 against 7.4 mN m); with the weight kept at 0.5 the same
+# change of events did not remove it. 3 seeds: docs/LEARNING.md, "Session 10".
 quad_env/RandomTrack-v0:scratch-ctbr50-smooth:
   <<: *scratch_ctbr50
   env_kwargs:
