@@ -106,14 +106,13 @@ class EpisodeMetrics:
     actions given to ``add_batch``) and the torque sign-flip rate (the fraction of consecutive
     env steps (decisions; one control period unless ``action_repeat``) on which the applied roll
     or pitch torque (the last period's) changes sign against its last value of at least
-    ``FLIP_TORQUE_FLOOR`` in magnitude (smaller ones do not count), averaged over the two axes: about 1 in a bang-bang limit
-    cycle, near 0 in smooth flight)."""
+    ``FLIP_TORQUE_FLOOR`` in magnitude (smaller ones do not count), averaged over the two axes:
+    about 1 in a bang-bang limit cycle, near 0 in smooth flight)."""
 
     #: N m: torques below this do not count in the sign-flip rate. A controller at rest on its
     #: equilibrium applies torques at round-off level (1e-12 N m) whose sign is noise; a
     #: limit cycle worth the name swings by milli-newton-metres (the shipped scratch policy:
-    #: RMS 4-7 mN m on the Mambo, whose roll authority is about 28 mN m after the paper's
-    #: inertia jump, 2x the nominal)
+    #: RMS 4-7 mN m on the Mambo, whose rotors give about 28 mN m of roll torque)
     FLIP_TORQUE_FLOOR = 1e-5
 
     def __init__(self, n: int, t_start: float = 0.0) -> None:
