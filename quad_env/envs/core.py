@@ -340,6 +340,8 @@ class EnvConfig:
                 g[rec.CFG_R_WIND_SPEED:rec.CFG_R_WIND_SPEED + 2] = r.wind
                 g[rec.CFG_R_WIND_ALT] = r.wind_altitude
             g[rec.CFG_R_EV_START] = r.event_at_start
+            g[rec.CFG_R_EV_J:rec.CFG_R_EV_J + 2] = (
+                r.inertia if r.event_inertia is None else r.event_inertia)
             if r.aero_scale is not None:
                 g[rec.CFG_R_AERO] = 1.0
                 g[rec.CFG_R_AERO + 1:rec.CFG_R_AERO + 3] = r.aero_scale

@@ -19,7 +19,7 @@ from quad_env.trajectories import CODE_FIGURE8, CODE_HELIX, CODE_RANDOM_SMOOTH, 
 from quad_env.records import (  # the packed layouts (declared once)
     B_J, B_KF, B_KTAU, B_MASS, B_TAU, CFG_CODE, CFG_COEF, CFG_EV, CFG_HIST, CFG_IMU, CFG_INIT_P,
     CFG_INIT_R, CFG_INIT_REF, CFG_INIT_V, CFG_INIT_W, CFG_NEV, CFG_PRM, CFG_RAND, CFG_R_EV_JUMP,
-    CFG_R_EV_P, CFG_R_EV_RAMP, CFG_R_EV_START, CFG_R_EV_T, CFG_R_INIT, CFG_R_J, CFG_R_JSPREAD, CFG_R_KF,
+    CFG_R_EV_P, CFG_R_EV_RAMP, CFG_R_EV_J, CFG_R_EV_START, CFG_R_EV_T, CFG_R_INIT, CFG_R_J, CFG_R_JSPREAD, CFG_R_KF,
     CFG_R_AERO, CFG_R_MASS, CFG_R_MIN_TW, CFG_R_TAU, CFG_R_WIND, CFG_R_WIND_ALT, CFG_R_WIND_SPEED, CFG_SPIN,
     CFG_TRACK, CFG_T_AMAX, CFG_T_EXTENT, CFG_T_FACC, CFG_T_FAM, CFG_T_FSCALE, CFG_T_FSPEED,
     CFG_T_FSTART, CFG_T_IMIN, CFG_T_OMAX, CFG_T_OMIN, CFG_T_P0, CFG_T_START, CFG_T_VMAX,
@@ -52,10 +52,11 @@ def _u(key, ep, idx):
 
 
 @nb.njit(**_JIT)
-def _draw_inertia(key, ep, base_idx, cfg, x, out_off):
-    """A random physically valid diagonal inertia around the t = 0 airframe into x[out_off:+9]."""
-    lo = cfg[CFG_R_J]
-    hi = cfg[CFG_R_J + 1]
+def _draw_inertia(key, ep, base_idx, cfg, range_off, x, out_off):
+    """A random physically valid diagonal inertia around the t = 0 airframe into x[out_off:+9],
+    its scale in the range ``cfg[range_off:range_off + 2]``."""
+    lo = cfg[range_off]
+    hi = cfg[range_off + 1]
     c = math.exp(math.log(lo) + _u(key, ep, base_idx) * (math.log(hi) - math.log(lo)))
     sp = cfg[CFG_R_JSPREAD]
     d0 = 0.0
@@ -224,7 +225,7 @@ def _reset_airframe(x, key, ep, cfg):
         m_cap = 4.0 * kf * nmax * nmax / (cfg[CFG_R_MIN_TW] * g)
         m = cfg[CFG_PRM + P_MASS] * (lo + _u(key, ep, R0) * (hi - lo))
         x[b + B_MASS] = min(m, m_cap)
-        _draw_inertia(key, ep, R0 + 1, cfg, x, b + B_J)
+        _draw_inertia(key, ep, R0 + 1, cfg, CFG_R_J, x, b + B_J)
         x[b + B_TAU] = cfg[CFG_R_TAU] + _u(key, ep, R0 + 6) * (cfg[CFG_R_TAU + 1] - cfg[CFG_R_TAU])
         nev += _random_event(x, key, ep, cfg, nev, lo, hi, m_cap)
         if cfg[CFG_R_AERO] > 0.0:  # one factor on c_D, k_d, k_z, k_h, k_flap (contiguous)
@@ -253,7 +254,7 @@ def _random_event(x, key, ep, cfg, nev, lo, hi, m_cap):
                 cfg[CFG_R_EV_RAMP + 1] - cfg[CFG_R_EV_RAMP])
         m2 = cfg[CFG_PRM + P_MASS] * (lo + _u(key, ep, E0 + 4) * (hi - lo))
         x[r + EV_MASS] = min(m2, m_cap)
-        _draw_inertia(key, ep, E0 + 5, cfg, x, r + EV_J)
+        _draw_inertia(key, ep, E0 + 5, cfg, CFG_R_EV_J, x, r + EV_J)
         x[r + EV_KF] = np.nan
         x[r + EV_KTAU] = np.nan
         x[r + EV_TAU] = np.nan

@@ -108,6 +108,10 @@ class Randomization:
             a random smooth track) instead of at a time in ``event_time``, as the paper's
             uncertain scenarios do (the 51x inertia jump at the figure-8's 5.6 m/s step); in
             [0, 1], random tracks (``track_options``) only.
+        event_inertia: None (a change draws its inertia from ``inertia``) or the range of the
+            inertia scale that a mid-flight change draws (log-uniform common factor with the
+            same per-axis jitter, relative to the t = 0 airframe), so that training can see the
+            paper's 51x jump more often than the initial range would give it.
         position_offset, velocity_offset, attitude_offset, body_rate_offset: half-widths of
             uniform perturbations of the initial state per axis (m, m/s, rad of a rotation
             vector applied on the left, rad/s).
@@ -124,7 +128,8 @@ class Randomization:
             training sees airframes from drag-free (0) to the configured set (1) and beyond.
             Acts only on airframes with aerodynamic coefficients (``params="mambo-aero"``).
 
-    A mid-flight change draws a new mass and inertia from the same ranges.
+    A mid-flight change draws a new mass from the same range and a new inertia from
+    ``event_inertia`` (by default the same range as ``inertia``).
     """
 
     mass: tuple = (0.8, 1.5)
@@ -138,6 +143,7 @@ class Randomization:
     event_jump_probability: float = 0.5
     ramp_duration: tuple = (0.5, 3.0)
     event_at_start: float = 0.0
+    event_inertia: tuple | None = None
     position_offset: float = 0.2
     velocity_offset: float = 0.2
     attitude_offset: float = 0.1
@@ -163,6 +169,8 @@ class Randomization:
           _num("event_jump_probability", self.event_jump_probability, lo=0.0, hi=1.0))
         s("ramp_duration", _interval("ramp_duration", self.ramp_duration))
         s("event_at_start", _num("event_at_start", self.event_at_start, lo=0.0, hi=1.0))
+        if self.event_inertia is not None:
+            s("event_inertia", _interval("event_inertia", self.event_inertia, positive=True))
         for name in ("position_offset", "velocity_offset", "attitude_offset", "body_rate_offset"):
             s(name, _num(name, getattr(self, name), lo=0.0))
         if self.wind is not None:

@@ -427,3 +427,29 @@ def test_events_at_the_track_start_coincide_with_its_velocity_step():
     np.testing.assert_array_equal(venv.unwrapped._core.X, rows0)
     with pytest.raises(ValueError, match="event_at_start"):
         gym.make("quad_env/RandomTrack-v0", randomize={"event_at_start": 1.5})
+
+
+def test_event_inertia_sets_the_range_of_the_inertia_that_a_mid_flight_change_draws():
+    """``randomize={"event_inertia": (lo, hi)}``: a mid-flight change draws its inertia scale
+    from that range (relative to the t = 0 airframe) while the initial inertia keeps ``inertia``;
+    None (the default) is the ``inertia`` range, bit for bit."""
+    J0 = np.diag(QuadrotorParams.mambo().inertia)
+
+    def rows(**extra):
+        venv = gym.make_vec("quad_env/RandomTrack-v0", num_envs=64,
+                            randomize={"event_probability": 1.0, "inertia": (0.7, 2.0), **extra})
+        venv.reset(seed=3)
+        X = venv.unwrapped._core.X.copy()
+        venv.close()
+        return X
+
+    X = rows(event_inertia=(40.0, 60.0))
+    ev_J = X[:, rec.X_EV + rec.EV_J:rec.X_EV + rec.EV_J + 9][:, [0, 4, 8]] / J0
+    init_J = X[:, rec.X_BASE + rec.B_J:rec.X_BASE + rec.B_J + 9][:, [0, 4, 8]] / J0
+    # each axis in the range, up to the rigid-body cap (a principal moment at most the sum of
+    # the other two), which only lowers an axis
+    assert np.all(ev_J <= 60.0 * (1 + 1e-12)) and np.all(ev_J.max(axis=1) >= 40.0 * (1 - 1e-12))
+    assert np.all(init_J <= 2.0 * (1 + 1e-12))
+    np.testing.assert_array_equal(rows(), rows(event_inertia=(0.7, 2.0)))
+    with pytest.raises(ValueError, match="event_inertia"):
+        gym.make("quad_env/RandomTrack-v0", randomize={"event_inertia": (5.0, -1.0)})

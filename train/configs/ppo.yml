@@ -157,7 +157,7 @@ quad_env/RandomTrack-v0:scratch-ctbr50: &scratch_ctbr50
 # 0, re-flown: torque sign flips at 24 % of the decisions against 100 %, mean |a_t - a_(t-1)|
 # 0.039 against 0.34, RMS torque 1.5 against 7.4 mN m); with the weight kept at 0.5 the same
 # change of events did not remove it. 3 seeds: docs/LEARNING.md, "Session 10".
-quad_env/RandomTrack-v0:scratch-ctbr50-smooth:
+quad_env/RandomTrack-v0:scratch-ctbr50-smooth: &scratch_ctbr50_smooth
   <<: *scratch_ctbr50
   env_kwargs:
     action_type: ctbr
@@ -172,6 +172,36 @@ quad_env/RandomTrack-v0:scratch-ctbr50-smooth:
   eval_tracks: [validation, hover, helix-uncertain, figure8-uncertain]
   eval_freq: !!float 5e6
   checkpoint_freq: !!float 5e6
+
+# The smooth entry with the heavy airframe often: every smooth-entry policy crashes at the
+# paper's 51x inertia jump, which its training distribution gives about 1 % of the episodes at a
+# velocity step. Here 70 % of the episodes have a mid-flight change, 70 % of those a jump,
+# 70 % of those at the track's velocity step, its new inertia 10-60x (log-uniform): about a
+# third of the episodes jump to a 10-60x airframe at the velocity step.
+quad_env/RandomTrack-v0:scratch-ctbr50-heavy:
+  <<: *scratch_ctbr50_smooth
+  env_kwargs:
+    action_type: ctbr
+    action_repeat: 4
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 1.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 0.5, position: 0.0, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
+
+# ... and more of it: 60 % of the episodes jump at the velocity step to a 20-60x airframe.
+quad_env/RandomTrack-v0:scratch-ctbr50-heavier:
+  <<: *scratch_ctbr50_smooth
+  env_kwargs:
+    action_type: ctbr
+    action_repeat: 4
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 1.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 0.5, position: 0.0, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.6, event_jump_probability: 1.0, event_at_start: 1.0, event_inertia: [20.0, 60.0]}
 
 # Residual at the command level on the adaptive controller (--residual adaptive): the residual
 # shifts the base's reference acceleration (up to 3 m/s^2 per axis) and yaw rate (1 rad/s)

@@ -1,0 +1,23 @@
+# Session 11: the from-scratch policy with the heavy airframe often in training (issue 14: every
+# earlier from-scratch policy crashes at the paper's 51x inertia jump). The two entries of
+# train/configs/ppo.yml, `scratch-ctbr50-heavy` and `scratch-ctbr50-heavier`, 3 seeds each,
+# 30 minutes per model, 1 CPU per trial.
+#
+#   python -m train sweep --config train/configs/sweeps/learning6.yml --out runs/sweeps/learning6
+#   python -m train sweep --out runs/sweeps/learning6 --resume       # after an interruption
+name: learning6
+base:
+  algo: ppo
+  env_id: quad_env/RandomTrack-v0
+  max_wall_time: 1800
+  timesteps: 100000000           # beyond reach: the 30-minute wall clock ends each run
+grid:                            # seed first: each round of two trials is one seed of both
+  seed: [0, 1, 2]
+  variant:
+    - {entry: "quad_env/RandomTrack-v0:scratch-ctbr50-heavy"}
+    - {entry: "quad_env/RandomTrack-v0:scratch-ctbr50-heavier"}
+cpus_per_trial: 1
+evaluate:
+  tracks: [hover, helix, figure8]
+  conditions: [nominal, uncertain, randomized, wind, wind-storm]
+  episodes: 10
