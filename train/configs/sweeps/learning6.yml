@@ -11,7 +11,7 @@ base:
   env_id: quad_env/RandomTrack-v0
   max_wall_time: 1800
   timesteps: 100000000           # beyond reach: the 30-minute wall clock ends each run
-grid:                            # seed first: each round of two trials is one seed of both
+grid:
   seed: [0, 1, 2]
   variant:
     - {entry: "quad_env/RandomTrack-v0:scratch-ctbr50-heavy"}
