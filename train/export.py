@@ -205,6 +205,7 @@ def export(run_dir: str | Path, name: str, *, dest: str | Path | None = None, be
         "wall_time": summary.get("wall_time"),
         "training_curve": summary.get("history", []),
         "versions": summary.get("versions"),
+        "threads": summary.get("threads"),  # the run's torch / numba split (train.callbacks)
         "policy_network": record["policy_network"],
         "obs_normalization": record.get("obs_normalization"),
         **(extra or {}),

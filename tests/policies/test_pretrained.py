@@ -350,6 +350,8 @@ def test_export_round_trip(tmp_path, monkeypatch):
     meta = metadata("residual-toy", folder=dest)
     assert meta["residual"] == "toypid" and meta["env_obs_dim"] == 10 and meta["obs_normalization"]
     assert meta["obs_normalization"]["count"] > 0
+    # the thread split the run trained with (same seed, same thread counts, same model)
+    assert meta["threads"] == json.loads((out / "run.json").read_text())["threads"] and meta["threads"]
     env = toy.ToyEnv()
     p1 = load_pretrained("residual-toy", env, folder=dest)
     p2 = load_run(out, env)
