@@ -190,18 +190,36 @@ quad_env/RandomTrack-v0:scratch-ctbr50-heavy:
     track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
     randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
 
-# ... and more of it: 60 % of the episodes jump at the velocity step to a 20-60x airframe.
-quad_env/RandomTrack-v0:scratch-ctbr50-heavier:
+# The heavy entry with room to recover (session 11): with episodes ending at 1 m of error, a
+# 51x jump at a 5 m/s velocity step ends every such episode (the adaptive controller's own
+# catch-up reaches 3.2 m), so the policy never flies a recovery; the 2-seed pilot of
+# `scratch-ctbr50-heavy` still crashed every paper track with the jump. Here episodes end at 4 m
+# and a linear position term (0.1 per m) keeps a gradient where exp(-|e| / 0.5) has none.
+quad_env/RandomTrack-v0:scratch-ctbr50-heavy4: &scratch_ctbr50_heavy4
   <<: *scratch_ctbr50_smooth
   env_kwargs:
     action_type: ctbr
     action_repeat: 4
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
-    max_position_error: 1.0
+    max_position_error: 4.0
     position_exp_scale: 0.5
-    reward_weights: {alive: 0.5, position: 0.0, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
+    reward_weights: {alive: 0.5, position: 0.1, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
     track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
-    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.6, event_jump_probability: 1.0, event_at_start: 1.0, event_inertia: [20.0, 60.0]}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
+
+# ... and a longer action history (12 decisions, 0.24 s) to tell the heavy airframe from the
+# light one by its response.
+quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-h12:
+  <<: *scratch_ctbr50_heavy4
+  env_kwargs:
+    action_type: ctbr
+    action_repeat: 4
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 12, privileged: true}
+    max_position_error: 4.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 0.5, position: 0.1, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
 
 # Residual at the command level on the adaptive controller (--residual adaptive): the residual
 # shifts the base's reference acceleration (up to 3 m/s^2 per axis) and yaw rate (1 rad/s)
