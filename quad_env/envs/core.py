@@ -192,6 +192,9 @@ class EnvConfig:
     def _resolve_task(self, o: EnvOptions) -> None:
         reward_weights, max_position_error, max_velocity_error, max_body_rate = o.reward_weights, o.max_position_error, o.max_velocity_error, o.max_body_rate
         ground_altitude, ctbr_max_rates, ctbr_gains = o.ground_altitude, o.ctbr_max_rates, o.ctbr_gains
+        if o.ctbr_inertia not in ("nominal", "true"):
+            raise ValueError(f"ctbr_inertia must be 'nominal' or 'true', got {o.ctbr_inertia!r}")
+        self.ctbr_inertia = o.ctbr_inertia
         weights = dict(DEFAULT_REWARD_WEIGHTS)
         if reward_weights is not None:
             bad = sorted(set(reward_weights) - set(weights))
@@ -260,6 +263,7 @@ class EnvConfig:
         g[rec.CFG_JNOM:rec.CFG_JNOM + 9] = p.inertia.ravel()
         g[rec.CFG_CTBR_RATE:rec.CFG_CTBR_RATE + 3] = self.ctbr_max_rates
         g[rec.CFG_CTBR_GAIN:rec.CFG_CTBR_GAIN + 3] = self.ctbr_gains
+        g[rec.CFG_CTBR_TRUE_J] = 1.0 if self.ctbr_inertia == "true" else 0.0
         pack_params(p, g[rec.CFG_PRM:rec.CFG_PRM + rec.PARAM_DIM])
         g[rec.CFG_SPIN:rec.CFG_SPIN + 4] = p.rotor_spins
         if self.imu is not None:
@@ -629,11 +633,18 @@ class BatchCore:
         f = 0.5 * (a[:, 0] + 1.0) * g[rec.CFG_MAX_THRUST]
         if at == "thrust_torque":
             return f, a[:, 1:] * g[rec.CFG_MAX_TORQUE:rec.CFG_MAX_TORQUE + 3]
-        J = self.config.nominal_params.inertia
+        J = self._ctbr_inertia(a.shape[0])
         wc = a[:, 1:] * g[rec.CFG_CTBR_RATE:rec.CFG_CTBR_RATE + 3]
         e = g[rec.CFG_CTBR_GAIN:rec.CFG_CTBR_GAIN + 3] * (wc - w_meas)
-        tau = e @ J.T + np.cross(w_meas, w_meas @ J.T)
+        tau = np.einsum("nij,nj->ni", J, e) + np.cross(w_meas, np.einsum("nij,nj->ni", J, w_meas))
         return f, tau
+
+    def _ctbr_inertia(self, k: int) -> np.ndarray:
+        """(k, 3, 3) inertia of the ``ctbr`` rate loop: the nominal one, or each vehicle's true
+        one (``ctbr_inertia="true"``; k must then be the number of vehicles)."""
+        if self.config.ctbr_inertia == "true":
+            return self.X[:, rec.X_PRM + rec.P_J:rec.X_PRM + rec.P_J + 9].reshape(-1, 3, 3)
+        return np.broadcast_to(self.config.nominal_params.inertia, (k, 3, 3))
 
     def wrench_to_action(self, f, tau, w_meas: np.ndarray) -> np.ndarray:
         """Inverse of ``action_to_wrench`` (clipped to [-1, 1]); float32 (k, 4)."""
@@ -655,9 +666,9 @@ class BatchCore:
             if at == "thrust_torque":
                 out[:, 1:] = tau / g[rec.CFG_MAX_TORQUE:rec.CFG_MAX_TORQUE + 3]
             else:
-                J = self.config.nominal_params.inertia
-                h = tau - np.cross(w_meas, w_meas @ J.T)
-                e = np.linalg.solve(J, h.T).T
+                J = self._ctbr_inertia(k)
+                h = tau - np.cross(w_meas, np.einsum("nij,nj->ni", J, w_meas))
+                e = np.linalg.solve(J, h[..., None])[..., 0]
                 wc = w_meas + e / g[rec.CFG_CTBR_GAIN:rec.CFG_CTBR_GAIN + 3]
                 out[:, 1:] = wc / g[rec.CFG_CTBR_RATE:rec.CFG_CTBR_RATE + 3]
         return np.clip(out, -1.0, 1.0).astype(np.float32)

@@ -80,6 +80,12 @@ class EnvOptions:
     ctbr_max_rates: tuple[float, float, float] = _opt((15.0, 15.0, 5.0), "the `\"ctbr\"` action's rate scaling "
                                "(rad/s).")
     ctbr_gains: tuple[float, float, float] = _opt((20.0, 20.0, 10.0), "the `\"ctbr\"` inner rate loop's gains (1/s).")
+    ctbr_inertia: str = _opt("nominal", "the inertia of the `\"ctbr\"` rate loop "
+                             "`tau = J K (w_c - w) + w x J w`: `\"nominal\"` (the airframe's "
+                             "nominal inertia, as a flight controller tuned once; after the "
+                             "paper's 51x jump the loop is 51x slower) or `\"true\"` (the true "
+                             "inertia in force, events included: an oracle inner loop, "
+                             "privileged, for learning studies; say so when comparing).")
     track_options: Mapping | TrackOptions | None = _opt(None, "dict of `TrackOptions` for random tracks (with "
                               "`family_weights` also helices and figure-8s of random size, "
                               "speed and start time).")

@@ -32,7 +32,7 @@ _DOC_COMMON = r"""
     |---|---|---|
     | `"thrust_torque"` (default) | `f = (a0 + 1)/2 * max_thrust` (N) | `tau_k = a_k * max_torque[k]` (N m, FRD) |
     | `"motor_speeds"` | `n_i = n_min + (a_i + 1)/2 (n_max - n_min)` (rad/s), all four entries: `a_i` is rotor `i`, PX4 motor `i + 1` of `quad_x` (front-right CCW, rear-left CCW, front-left CW, rear-right CW seen from above; `quad_env.params.quad_x_geometry`) | |
-    | `"ctbr"` | `f` as above | rate command `a_k * ctbr_max_rates[k]` (rad/s) through the inner loop `tau = J_nom K (w_c - w_m) + w_m x J_nom w_m` |
+    | `"ctbr"` | `f` as above | rate command `a_k * ctbr_max_rates[k]` (rad/s) through the inner loop `tau = J K (w_c - w_m) + w_m x J w_m` (`J` the nominal inertia; the true one with `ctbr_inertia="true"`) |
 
     The wrench goes through the mixer with the documented saturation priority (roll/pitch,
     then yaw, then thrust) and the motor lag; `info["saturated"]` says when it was changed.

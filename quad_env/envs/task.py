@@ -53,10 +53,10 @@ from quad_env.envs.reset_kernel import (HAVE_RANDOM_TRACKS, _apply_events,  # no
                                         _reset_vehicle, _rest_of_reset)
 from quad_env.records import (  # the packed layouts and codes (the envs and tests read T.*)
     ACT_CTBR, ACT_MOTOR_SPEEDS, ACT_THRUST_TORQUE, AR_DISABLED, AR_NEXT, AR_SAME,  # noqa: F401
-    CFG_ACTION, CFG_AUTORESET, CFG_CTBR_GAIN, CFG_CTBR_RATE, CFG_DT, CFG_HIST, CFG_JNOM,
+    CFG_ACTION, CFG_AUTORESET, CFG_CTBR_GAIN, CFG_CTBR_RATE, CFG_CTBR_TRUE_J, CFG_DT, CFG_HIST, CFG_JNOM,
     CFG_MAX_THRUST, CFG_MAX_TORQUE, CFG_NMAX, CFG_NMIN, CFG_REPEAT, CFG_SUBSTEPS, CFG_WIND_ON,
     C_DONE, C_EPISODE, C_KEY, C_STEP, N_TERMS, OBS_DIM, OP_OBSERVE, OP_REMEASURE, OP_RESET,
-    OP_STEP, PARAM_DIM, STATE_DIM, TERM_BODY_RATE, TERM_CRASH, TERM_INVALID, TERM_NON_FINITE,
+    OP_STEP, PARAM_DIM, P_J, STATE_DIM, TERM_BODY_RATE, TERM_CRASH, TERM_INVALID, TERM_NON_FINITE,
     TERM_NONE, TERM_OUT_OF_BOUNDS, T_TERMINATION, UD, U_CMD, U_FE, U_NCMD, U_TE, WK, WK_SUM,
     WK_TMP, XD, X_AERO, X_EV, X_GYRO, X_NEV, X_PREV, X_PRM, X_SAT, X_SF, X_STATE, X_WIND,
     X_WRENCH, YD, Y_REWARD, Y_TERMS,
@@ -87,21 +87,29 @@ def _command(x, a, a_raw, cfg, cmd):
             cmd[1 + k] = a_raw[1 + k] * cfg[CFG_MAX_TORQUE + k]
         return MODE_WRENCH
     cmd[0] = 0.5 * (a[0] + 1.0) * cfg[CFG_MAX_THRUST]
-    # ctbr: tau = J_nom K (w_c - w_m) + w_m x J_nom w_m
+    # ctbr: tau = J K (w_c - w_m) + w_m x J w_m, J nominal (or true: ctbr_inertia)
     w0 = x[X_GYRO]
     w1 = x[X_GYRO + 1]
     w2 = x[X_GYRO + 2]
-    J = CFG_JNOM
     e0 = cfg[CFG_CTBR_GAIN] * (a[1] * cfg[CFG_CTBR_RATE] - w0)
     e1 = cfg[CFG_CTBR_GAIN + 1] * (a[2] * cfg[CFG_CTBR_RATE + 1] - w1)
     e2 = cfg[CFG_CTBR_GAIN + 2] * (a[3] * cfg[CFG_CTBR_RATE + 2] - w2)
-    h0 = cfg[J] * w0 + cfg[J + 1] * w1 + cfg[J + 2] * w2
-    h1 = cfg[J + 3] * w0 + cfg[J + 4] * w1 + cfg[J + 5] * w2
-    h2 = cfg[J + 6] * w0 + cfg[J + 7] * w1 + cfg[J + 8] * w2
-    cmd[1] = cfg[J] * e0 + cfg[J + 1] * e1 + cfg[J + 2] * e2 + (w1 * h2 - w2 * h1)
-    cmd[2] = cfg[J + 3] * e0 + cfg[J + 4] * e1 + cfg[J + 5] * e2 + (w2 * h0 - w0 * h2)
-    cmd[3] = cfg[J + 6] * e0 + cfg[J + 7] * e1 + cfg[J + 8] * e2 + (w0 * h1 - w1 * h0)
+    if cfg[CFG_CTBR_TRUE_J] > 0.5:  # the oracle loop: the inertia in force (events applied)
+        _ctbr_torque(x, X_PRM + P_J, w0, w1, w2, e0, e1, e2, cmd)
+    else:
+        _ctbr_torque(cfg, CFG_JNOM, w0, w1, w2, e0, e1, e2, cmd)
     return MODE_WRENCH
+
+
+@nb.njit(inline="always", **_JIT)
+def _ctbr_torque(src, J, w0, w1, w2, e0, e1, e2, cmd):
+    """``cmd[1:4] = J e + w x J w`` with the 3x3 inertia at ``src[J:J + 9]`` (row-major)."""
+    h0 = src[J] * w0 + src[J + 1] * w1 + src[J + 2] * w2
+    h1 = src[J + 3] * w0 + src[J + 4] * w1 + src[J + 5] * w2
+    h2 = src[J + 6] * w0 + src[J + 7] * w1 + src[J + 8] * w2
+    cmd[1] = src[J] * e0 + src[J + 1] * e1 + src[J + 2] * e2 + (w1 * h2 - w2 * h1)
+    cmd[2] = src[J + 3] * e0 + src[J + 4] * e1 + src[J + 5] * e2 + (w2 * h0 - w0 * h2)
+    cmd[3] = src[J + 6] * e0 + src[J + 7] * e1 + src[J + 8] * e2 + (w0 * h1 - w1 * h0)
 
 
 @nb.njit(**_JIT)

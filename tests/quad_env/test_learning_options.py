@@ -453,3 +453,35 @@ def test_event_inertia_sets_the_range_of_the_inertia_that_a_mid_flight_change_dr
     np.testing.assert_array_equal(rows(), rows(event_inertia=(0.7, 2.0)))
     with pytest.raises(ValueError, match="event_inertia"):
         gym.make("quad_env/RandomTrack-v0", randomize={"event_inertia": (5.0, -1.0)})
+
+
+@pytest.mark.parametrize("mode", ["nominal", "true"])
+def test_ctbr_rate_loop_uses_the_nominal_or_the_true_inertia(mode):
+    """``ctbr_inertia``: the ``ctbr`` rate loop ``tau = J K (w_c - w) + w x J w`` (``w`` the
+    gyro) with the airframe's nominal inertia, or with the true one in force (after the paper's
+    51x jump at 10 s here); the plant applies what ``action_to_wrench`` says (unsaturated)."""
+    env = gym.make("quad_env/Hover-v0", action_type="ctbr", ctbr_inertia=mode, uncertainty="J",
+                   max_episode_steps=3000)
+    env.reset(seed=0)
+    u = env.unwrapped
+    cfg = u._core.config
+    hover = u.wrench_to_action(u.nominal_params.weight, np.zeros(3))
+    for _ in range(2002):  # past the jump
+        _, _, term, _, info = env.step(hover)
+    assert not term
+    J_true = np.asarray(info["true_inertia"]).reshape(3, 3)
+    assert J_true[0, 0] > 50 * u.nominal_params.inertia[0, 0]
+    a = hover.copy()
+    a[1] += 0.005  # a small roll-rate command: no rotor saturates
+    w = u._core.X[0, rec.X_GYRO:rec.X_GYRO + 3].copy()
+    f, tau = u.action_to_wrench(a)
+    np.testing.assert_allclose(u.wrench_to_action(f, tau), a, atol=1e-6)  # at the same gyro
+    _, _, _, _, info = env.step(a)
+    assert not info["saturated"]
+    np.testing.assert_allclose(info["applied_wrench"][1:], tau, rtol=1e-9, atol=1e-15)
+    J = J_true if mode == "true" else u.nominal_params.inertia
+    w_c = a[1:].astype(np.float64) * np.asarray(cfg.ctbr_max_rates)
+    expected = J @ (np.asarray(cfg.ctbr_gains) * (w_c - w)) + np.cross(w, J @ w)
+    np.testing.assert_allclose(tau, expected, rtol=1e-6, atol=1e-12)
+    with pytest.raises(ValueError, match="ctbr_inertia"):
+        gym.make("quad_env/Hover-v0", action_type="ctbr", ctbr_inertia="measured")
