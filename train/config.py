@@ -66,7 +66,7 @@ RL_ZOO3_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "m
 #: Env keyword arguments that define what a policy reads and writes: evaluation envs get the
 #: training env's values (``TrainConfig.policy_env_kwargs``), whatever the track.
 POLICY_ENV_KEYS = ("action_type", "obs_options", "action_repeat", "ctrl_freq", "sim_freq",
-                   "imu", "estimator", "ctbr_max_rates", "ctbr_gains")
+                   "imu", "estimator", "ctbr_max_rates", "ctbr_gains", "ctbr_inertia")
 
 #: Top-level key of the section with the project's own settings per entry.
 PROJECT_SECTION = "train"

@@ -642,9 +642,12 @@ class BatchCore:
     def _ctbr_inertia(self, k: int) -> np.ndarray:
         """(k, 3, 3) inertia of the ``ctbr`` rate loop: the nominal one, or each vehicle's true
         one (``ctbr_inertia="true"``; k must then be the number of vehicles)."""
+        nominal = self.config.nominal_params.inertia
         if self.config.ctbr_inertia == "true":
-            return self.X[:, rec.X_PRM + rec.P_J:rec.X_PRM + rec.P_J + 9].reshape(-1, 3, 3)
-        return np.broadcast_to(self.config.nominal_params.inertia, (k, 3, 3))
+            J = self.X[:, rec.X_PRM + rec.P_J:rec.X_PRM + rec.P_J + 9].reshape(-1, 3, 3).copy()
+            J[J[:, 0, 0] <= 0.0] = nominal  # a row not reset yet holds no airframe
+            return J
+        return np.broadcast_to(nominal, (k, 3, 3))
 
     def wrench_to_action(self, f, tau, w_meas: np.ndarray) -> np.ndarray:
         """Inverse of ``action_to_wrench`` (clipped to [-1, 1]); float32 (k, 4)."""

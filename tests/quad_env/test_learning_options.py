@@ -468,7 +468,7 @@ def test_ctbr_rate_loop_uses_the_nominal_or_the_true_inertia(mode):
     hover = u.wrench_to_action(u.nominal_params.weight, np.zeros(3))
     for _ in range(2002):  # past the jump
         _, _, term, _, info = env.step(hover)
-    assert not term
+        assert not term
     J_true = np.asarray(info["true_inertia"]).reshape(3, 3)
     assert J_true[0, 0] > 50 * u.nominal_params.inertia[0, 0]
     a = hover.copy()

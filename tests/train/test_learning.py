@@ -163,6 +163,9 @@ def test_curriculum_schedule_and_application(tmp_path):
     ("adaptive", "quad_env/RandomTrack-v0:residual-slow"),
     ("adaptive", "quad_env/RandomTrack-v0:residual-frozen-norm"),
     ("adaptive", "quad_env/RandomTrack-v0:residual-frozen-norm-slow"),
+    (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-h12"),
+    (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-oracle"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-heavy4"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
@@ -203,10 +206,15 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     pol = load_run(tmp_path / "run", env)
     obs, _ = env.reset(seed=0)
     assert pol.predict(obs)[0].shape == (2, 4)
-    if residual is None:  # a ctbr policy is refused on an env with another action type
+    if "heavy" in entry:  # session 11: the inertia jump often, to 10-60x (YAML merge keys)
+        assert hp["env_kwargs"]["randomize"]["event_inertia"] == [10.0, 60.0]
+        assert hp["eval_tracks"][0] == "validation" and hp["env_kwargs"]["max_position_error"] == 4.0
+    if residual is None and cfg.env_kwargs["action_type"] == "ctbr":
+        # a ctbr policy is refused on an env with another action type
         with pytest.raises(ValueError, match="action_type 'ctbr'"):
             load_run(tmp_path / "run", make_gym_vec("quad_env/RandomTrack-v0", 2, {}))
     assert cfg.policy_env_kwargs()["obs_options"] == cfg.env_kwargs["obs_options"]
+    assert cfg.policy_env_kwargs().get("ctbr_inertia") == cfg.env_kwargs.get("ctbr_inertia")
     # a sweep trial's final evaluation flies the run with those env keywords (action type,
     # decision rate, observation options), as evaluate compare --run does
     from train.sweep.trial import evaluate_run

@@ -220,8 +220,12 @@ quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-h12:
     reward_weights: {alive: 0.5, position: 0.1, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
     track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
     randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
+  eval_env_kwargs:
+    action_type: ctbr
+    action_repeat: 4
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 12, privileged: true}
 
-# heavy4 with the oracle rate loop (session 11): `ctbr_inertia: true` gives the `ctbr` rate loop
+# heavy4 with the oracle rate loop (session 11): `ctbr_inertia: "true"` gives the `ctbr` rate loop
 # the true inertia in force, so its response does not slow down 51x at the jump (until the
 # rotors saturate). Privileged: an experiment on what the nominal-inertia loop costs, not a
 # model to compare with the adaptive controller as equals.
@@ -246,7 +250,8 @@ quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-oracle:
 # heavy4 with the collective thrust and body torques as the action (session 11): the adaptive
 # controller flies the 51x jump through the `thrust_torque` interface but crashes through `ctbr`
 # (nominal or true inertia in the rate loop), so the `ctbr` policies may be held back by their
-# interface. Decisions at 100 Hz (action_repeat 2) and 200 Hz (1).
+# interface. Decisions at 100 Hz (action_repeat 2) and 200 Hz (1); the smoothness weight ramps
+# to 0.5 (scratch-ctbr50's), not 2: a torque action must change fast to hold the attitude.
 quad_env/RandomTrack-v0:scratch-tt100-heavy4:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:

@@ -1,5 +1,5 @@
 # Session 11, fourth round: `scratch-ctbr50-heavy4` with the oracle rate loop (`ctbr_inertia:
-# true`, the true inertia in the `ctbr` loop: privileged), the entry `scratch-ctbr50-heavy4-oracle`
+# "true"`, the true inertia in the `ctbr` loop: privileged), the entry `scratch-ctbr50-heavy4-oracle`
 # of train/configs/ppo.yml, seeds 0 and 1, 30 minutes per model, 1 CPU per trial (both at once).
 # An experiment on what the nominal-inertia rate loop costs at the 51x jump, not a shipped model.
 #
