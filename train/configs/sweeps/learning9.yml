@@ -2,6 +2,7 @@
 # "true"`, the true inertia in the `ctbr` loop: privileged), the entry `scratch-ctbr50-heavy4-oracle`
 # of train/configs/ppo.yml, seeds 0 and 1, 30 minutes per model, 1 CPU per trial (both at once).
 # An experiment on what the nominal-inertia rate loop costs at the 51x jump, not a shipped model.
+# Stopped at 15M steps (about a third of each run): neither seed had learned to hover.
 #
 #   python -m train sweep --config train/configs/sweeps/learning9.yml --out runs/sweeps/learning9
 #   python -m train sweep --out runs/sweeps/learning9 --resume       # after an interruption
