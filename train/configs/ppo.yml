@@ -197,7 +197,7 @@ quad_env/RandomTrack-v0:scratch-ctbr50-heavy:
 # and a linear position term (0.1 per m) keeps a gradient where exp(-|e| / 0.5) has none.
 quad_env/RandomTrack-v0:scratch-ctbr50-heavy4: &scratch_ctbr50_heavy4
   <<: *scratch_ctbr50_smooth
-  env_kwargs:
+  env_kwargs: &heavy4_env
     action_type: ctbr
     action_repeat: 4
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
@@ -212,18 +212,12 @@ quad_env/RandomTrack-v0:scratch-ctbr50-heavy4: &scratch_ctbr50_heavy4
 quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-h12:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
-    action_type: ctbr
-    action_repeat: 4
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 12, privileged: true}
-    max_position_error: 4.0
-    position_exp_scale: 0.5
-    reward_weights: {alive: 0.5, position: 0.1, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
-    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
-    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
+    <<: *heavy4_env
+    obs_options: &h12_obs {preview_steps: 5, preview_dt: 0.1, action_history: 12, privileged: true}
   eval_env_kwargs:
     action_type: ctbr
     action_repeat: 4
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 12, privileged: true}
+    obs_options: *h12_obs
 
 # heavy4 with the oracle rate loop (session 11): `ctbr_inertia: "true"` gives the `ctbr` rate loop
 # the true inertia in force, so its response does not slow down 51x at the jump (until the
@@ -232,15 +226,8 @@ quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-h12:
 quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-oracle:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
-    action_type: ctbr
-    action_repeat: 4
+    <<: *heavy4_env
     ctbr_inertia: "true"
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
-    max_position_error: 4.0
-    position_exp_scale: 0.5
-    reward_weights: {alive: 0.5, position: 0.1, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
-    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
-    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
   eval_env_kwargs:
     action_type: ctbr
     action_repeat: 4
@@ -255,14 +242,9 @@ quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-oracle:
 quad_env/RandomTrack-v0:scratch-tt100-heavy4:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
+    <<: *heavy4_env
     action_type: thrust_torque
     action_repeat: 2
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
-    max_position_error: 4.0
-    position_exp_scale: 0.5
-    reward_weights: {alive: 0.5, position: 0.1, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
-    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
-    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
   eval_env_kwargs:
     action_type: thrust_torque
     action_repeat: 2
@@ -272,14 +254,9 @@ quad_env/RandomTrack-v0:scratch-tt100-heavy4:
 quad_env/RandomTrack-v0:scratch-tt200-heavy4:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
+    <<: *heavy4_env
     action_type: thrust_torque
     action_repeat: 1
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
-    max_position_error: 4.0
-    position_exp_scale: 0.5
-    reward_weights: {alive: 0.5, position: 0.1, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
-    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
-    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
   eval_env_kwargs:
     action_type: thrust_torque
     action_repeat: 1
