@@ -166,6 +166,7 @@ def test_curriculum_schedule_and_application(tmp_path):
     (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-h12"),
     (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-oracle"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-heavy4"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-heavy"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
@@ -208,7 +209,11 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     assert pol.predict(obs)[0].shape == (2, 4)
     if "heavy" in entry:  # session 11: the inertia jump often, to 10-60x (YAML merge keys)
         assert hp["env_kwargs"]["randomize"]["event_inertia"] == [10.0, 60.0]
-        assert hp["eval_tracks"][0] == "validation" and hp["env_kwargs"]["max_position_error"] == 4.0
+        assert hp["eval_tracks"][0] == "validation"
+        # the heavy4 entries end at 4 m; session 12's scratch-tt100-heavy at the heavy entry's 1 m
+        assert hp["env_kwargs"]["max_position_error"] == (1.0 if entry.endswith("-heavy") else 4.0)
+        assert hp["env_kwargs"]["reward_weights"]["position"] == (
+            0.0 if entry.endswith("-heavy") else 0.1)
     if residual is None and cfg.env_kwargs["action_type"] == "ctbr":
         # a ctbr policy is refused on an env with another action type
         with pytest.raises(ValueError, match="action_type 'ctbr'"):

@@ -180,7 +180,7 @@ quad_env/RandomTrack-v0:scratch-ctbr50-smooth: &scratch_ctbr50_smooth
 # third of the episodes jump to a 10-60x airframe at the velocity step.
 quad_env/RandomTrack-v0:scratch-ctbr50-heavy:
   <<: *scratch_ctbr50_smooth
-  env_kwargs:
+  env_kwargs: &heavy_env
     action_type: ctbr
     action_repeat: 4
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
@@ -243,6 +243,22 @@ quad_env/RandomTrack-v0:scratch-tt100-heavy4:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
     <<: *heavy4_env
+    action_type: thrust_torque
+    action_repeat: 2
+  eval_env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
+
+# The same with the heavy entry's 1 m episode end and no linear position term (session 12):
+# learning8 gave the `thrust_torque` learner the 4 m end, with which the `ctbr` learners of
+# learning7 never learned to hover; the 1 m end is the setting under which the `ctbr` learner
+# flew the nominal tracks (learning6).
+quad_env/RandomTrack-v0:scratch-tt100-heavy:
+  <<: *scratch_ctbr50_heavy4
+  env_kwargs:
+    <<: *heavy_env
     action_type: thrust_torque
     action_repeat: 2
   eval_env_kwargs:
