@@ -163,6 +163,7 @@ def test_curriculum_schedule_and_application(tmp_path):
     ("adaptive", "quad_env/RandomTrack-v0:residual-slow"),
     ("adaptive", "quad_env/RandomTrack-v0:residual-frozen-norm"),
     ("adaptive", "quad_env/RandomTrack-v0:residual-frozen-norm-slow"),
+    ("adaptive", "quad_env/RandomTrack-v0:residual-wind-validated"),
     (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-h12"),
     (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-oracle"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-heavy4"),
@@ -172,11 +173,14 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
     assert key == entry and hp["policy"] == ALIAS
     third = entry.endswith(("-validated", "-big-batch", "-slow", "-frozen-norm"))
+    # session 12: the validated residual in wind has no gate (it must hold a steady correction)
+    assert hp.get("residual_gate", [0.5, 1.0]) == (None if entry.endswith("-wind-validated")
+                                                   else [0.5, 1.0])
     if third or entry.endswith(("-cost", "-wind", "-capped", "-wide")):  # YAML merge keys
         rnd = hp["env_kwargs"]["randomize"]
         assert rnd["event_at_start"] == 0.5 and hp["residual_penalty"] == 0.1
         assert (hp["env_kwargs"].get("params"), rnd.get("wind")) == (
-            ("mambo-aero", [0.0, 8.0]) if entry.endswith("-wind") else (None, None))
+            ("mambo-aero", [0.0, 8.0]) if "-wind" in entry else (None, None))
         # merged from the first round's (the big-batch pilot sets its own rollout)
         assert hp["n_envs"] == 1024 and hp["n_steps"] == (256 if entry.endswith("-big-batch") else 64)
         assert hp["env_kwargs"]["max_position_error"] == (

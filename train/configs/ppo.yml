@@ -430,3 +430,24 @@ quad_env/RandomTrack-v0:residual-frozen-norm-slow:
   <<: *residual_validated
   normalize_freeze: !!float 1e6
   learning_rate: !!float 2e-5
+
+# The validated residual in wind, without the gate (session 12). The gate g = min(1, |e_p| / 0.5
+# + |e_v| / 1) fades the residual out near the reference, so it cannot hold a steady correction:
+# a mean wind of 5 m/s needs about 2.5 m/s^2 of acceleration against the Mambo's drag (parasitic
+# 0.11 N and rotor drag 0.05 N at hover speed, on 0.063 kg); with the 3 m/s^2 scale a gated
+# residual can give it only where g >= 0.83, i.e. with about 0.4 m of error left. The base has no
+# integral action in x and y, so that offset is the wind's whole cost to it (helix-wind 0.20 m^2).
+# Here the residual is ungated and trained with the aerodynamics and a 0-8 m/s wind (the
+# `residual-wind` pilot's distribution, ramped with the curriculum) and chosen on the validation
+# set, which then has wind too.
+quad_env/RandomTrack-v0:residual-wind-validated:
+  <<: *residual_validated
+  residual_gate: null
+  env_kwargs:
+    params: mambo-aero
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 10.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 1.0, position: 0.5, position_exp: 1.0, position_squared: 1.0, velocity: 0.1, smoothness: 0.05, termination: 100.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 1.0, event_at_start: 0.5, aero_scale: [0.0, 1.5], wind: [0.0, 8.0]}

@@ -1,0 +1,25 @@
+# Session 12: the validated residual in wind, ungated (`residual-wind-validated` in
+# train/configs/ppo.yml: the gate held the residual to a proportional correction that leaves
+# about 0.4 m of steady error in a 5 m/s wind). Seeds 0 and 1, 30 minutes per model, 1 CPU per
+# trial (both at once on 2 cores); the final evaluation flies each trial's best/ model.
+#
+#   python -m train sweep --config train/configs/sweeps/learning11.yml --out runs/sweeps/learning11
+#   python -m train sweep --out runs/sweeps/learning11 --resume       # after an interruption
+#   python -m evaluate learning --sweep runs/sweeps/learning11 --best # issue 14's criteria
+name: learning11
+base:
+  algo: ppo
+  env_id: quad_env/RandomTrack-v0
+  residual: adaptive
+  max_wall_time: 1800
+  timesteps: 100000000           # beyond reach: the 30-minute wall clock ends each run
+grid:
+  variant:
+    - {entry: "quad_env/RandomTrack-v0:residual-wind-validated"}
+  seed: [0, 1]
+cpus_per_trial: 1
+evaluate:
+  tracks: [hover, helix, figure8]
+  conditions: [nominal, uncertain, randomized, wind, wind-storm]
+  episodes: 10
+  best: true
