@@ -1,6 +1,6 @@
 # Session 12: the validated residual in wind, ungated (`residual-wind-validated` in
 # train/configs/ppo.yml: the gate held the residual to a proportional correction that leaves
-# about 0.4 m of steady error in a 5 m/s wind). Seeds 0 and 1, 30 minutes per model, 1 CPU per
+# about 0.4 m of steady error in a 5 m/s wind). Seeds 0, 1 and 2, 30 minutes per model, 1 CPU per
 # trial (both at once on 2 cores); the final evaluation flies each trial's best/ model.
 #
 #   python -m train sweep --config train/configs/sweeps/learning11.yml --out runs/sweeps/learning11
@@ -16,7 +16,7 @@ base:
 grid:
   variant:
     - {entry: "quad_env/RandomTrack-v0:residual-wind-validated"}
-  seed: [0, 1]
+  seed: [0, 1, 2]
 cpus_per_trial: 1
 evaluate:
   tracks: [hover, helix, figure8]
