@@ -1,8 +1,8 @@
 # Session 12: the `thrust_torque` learner at 100 Hz (the interface through which the adaptive
 # controller flies the 51x jump) with the heavy entry's 1 m episode end and no linear position
 # term (`scratch-tt100-heavy` in train/configs/ppo.yml; learning8 gave it the 4 m end, which
-# kept the `ctbr` learners of learning7 from learning to hover). Seeds 0 and 1, 30 minutes per
-# model, 1 CPU per trial (both at once on 2 cores).
+# kept the `ctbr` learners of learning7 from learning to hover). Seed 0, 30 minutes per
+# model, 1 CPU (beside seed 2 of learning11).
 #
 #   python -m train sweep --config train/configs/sweeps/learning10.yml --out runs/sweeps/learning10
 #   python -m train sweep --out runs/sweeps/learning10 --resume       # after an interruption
@@ -15,7 +15,7 @@ base:
 grid:
   variant:
     - {entry: "quad_env/RandomTrack-v0:scratch-tt100-heavy"}
-  seed: [0, 1]
+  seed: [0]
 cpus_per_trial: 1
 evaluate:
   tracks: [hover, helix, figure8]
