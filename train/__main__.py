@@ -136,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="torch threads, fixed (default 0: chosen per phase, 1 in rollouts and the "
                         "process's cores in PPO's updates, kept by --resume; "
                         "train.callbacks.PhaseThreads)")
+    p.add_argument("--update-threads", type=nonnegative_int, default=None,
+                   help="torch threads of PPO's updates when --threads is 0 (default 0: the "
+                        "process's cores, recorded in config.yml so that --resume keeps it)")
     p.add_argument("--device", default=None, help="torch device (default cpu)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=nonnegative_int, default=None)
@@ -215,7 +218,8 @@ def resolve(args: argparse.Namespace):
         "residual_gate": list(args.residual_gate) if args.residual_gate else None,
         "checkpoint_freq": args.checkpoint_freq, "eval_freq": args.eval_freq,
         "eval_episodes": args.eval_episodes, "max_wall_time": args.max_wall_time,
-        "threads": args.threads, "numba_threads": args.numba_threads, "device": args.device,
+        "threads": args.threads, "numba_threads": args.numba_threads,
+        "update_threads": args.update_threads, "device": args.device,
         "verbose": args.verbose,
         "eval_tracks": [t.strip() for t in args.eval_tracks.split(",") if t.strip()]
         if args.eval_tracks else None,
@@ -227,8 +231,8 @@ def resolve(args: argparse.Namespace):
         if not os.path.isfile(os.path.join(args.out, "config.yml")):
             fail(PROG, f"argument --out: {args.out} is not a run folder (no config.yml) to --resume")
         cfg = read_config(args.out)
-        for k in ("timesteps", "max_wall_time", "threads", "numba_threads", "device", "verbose",
-                  "progress_bar", "checkpoint_freq", "eval_freq"):
+        for k in ("timesteps", "max_wall_time", "threads", "numba_threads", "update_threads",
+                  "device", "verbose", "progress_bar", "checkpoint_freq", "eval_freq"):
             if overrides.get(k) is not None:
                 setattr(cfg, k, overrides[k])
         return _checked_threads(cfg)

@@ -102,8 +102,10 @@ def test_a_grid_of_variants_pairs_keys_instead_of_crossing_them(tmp_path):
         "python -m train --algo ppo --env quad_env/RandomTrack-v0 --entry "
         "quad_env/RandomTrack-v0:residual-command --residual adaptive --seed 2 --timesteps 100000000 "
         "--max-wall-time 1800 --threads 1 --numba-threads 1")
-    # a trial's threads: the trial's CPUs, fixed (run_trial's _fix_threads)
-    assert train_command(spec.base, {"seed": 2}, cpus=2).endswith("--threads 2 --numba-threads 2")
+    # a trial's threads: the trial's CPUs (run_trial's _fix_threads); PPO on more than one CPU
+    # splits its phases with the updates' count fixed to them
+    assert train_command(spec.base, {"seed": 2}, cpus=2).endswith(
+        "--threads 0 --update-threads 2 --numba-threads 2")
     assert train_command(spec.base, {"env_kwargs.randomize.velocity_offset": 1.0}) is None
     assert train_command({**spec.base, "config_file": "my.yml"}, {"seed": 0}).startswith(
         "python -m train --config my.yml --algo ppo")
@@ -445,6 +447,38 @@ def test_the_shipped_models_come_from_a_shipped_sweep_and_their_command_is_that_
     assert _config_differences(seen["cfg"], cfg) == []
     assert cfg.max_wall_time == seen["cfg"].max_wall_time == 1800
     assert meta["seed"] == cfg.seed == 0
+
+
+def test_a_multi_cpu_ppo_trial_splits_its_phases_and_its_command_builds_the_same(tmp_path,
+                                                                                  monkeypatch):
+    """A PPO trial with 2 CPUs: torch per phase (1 in rollouts), its updates and the env kernels on
+    the 2 CPUs, and the trial's equivalent command sets the same counts; one CPU, or an
+    off-policy algorithm, keeps the fixed counts."""
+    import shlex
+
+    import train.run
+    from train.__main__ import main
+    from train.sweep.trial import _fix_threads, train_command
+
+    base = {"algo": "ppo", "env_id": "quad_env/RandomTrack-v0", "max_wall_time": 60}
+    cfg = build_trial_config(base, {"seed": 1}, tmp_path / "run")
+    _fix_threads(cfg, {"torch_threads": 2, "numba_threads": 2})
+    assert (cfg.threads, cfg.update_threads, cfg.numba_threads) == (0, 2, 2)
+    cmd = train_command(base, {"seed": 1}, cpus=2)
+    assert cmd.endswith("--threads 0 --update-threads 2 --numba-threads 2")
+    seen = {}
+    monkeypatch.setattr(train.run, "train",
+                        lambda cfg, **kw: seen.setdefault("cfg", cfg) and {"status": "completed"})
+    main(shlex.split(cmd)[3:] + ["--out", str(tmp_path / "cli")])
+    assert (seen["cfg"].threads, seen["cfg"].update_threads, seen["cfg"].numba_threads) == (0, 2, 2)
+    one = build_trial_config(base, {"seed": 1}, tmp_path / "one")
+    _fix_threads(one, {"torch_threads": 1, "numba_threads": 1})
+    assert (one.threads, one.update_threads, one.numba_threads) == (1, 0, 1)
+    sac = {**base, "algo": "sac"}
+    off = build_trial_config(sac, {"seed": 1}, tmp_path / "sac")
+    _fix_threads(off, {"torch_threads": 2, "numba_threads": 2})
+    assert (off.threads, off.update_threads) == (2, 0)
+    assert train_command(sac, {"seed": 1}, cpus=2).endswith("--threads 2 --numba-threads 2")
 
 
 @pytest.mark.parametrize("best, says", [(False, "final model"), (True, "best/ (chosen during training) model")])

@@ -146,6 +146,20 @@ def test_the_command_line_takes_zero_for_chosen_per_phase(tmp_path, toy_cfg, fla
     assert cfg.threads == 0 and cfg.numba_threads == 0
 
 
+def test_the_command_line_fixes_the_updates_thread_count(tmp_path, toy_cfg, capsys):
+    from train.__main__ import build_parser, resolve
+
+    args = build_parser().parse_args(["--algo", "ppo", "--env", toy.TOY_ID, "--config", str(toy_cfg),
+                                      "--out", str(tmp_path / "r"), "--threads", "0",
+                                      "--update-threads", "2"])
+    cfg = resolve(args)
+    assert (cfg.threads, cfg.update_threads) == (0, 2)
+    with pytest.raises(SystemExit) as e:
+        build_parser().parse_args(["--update-threads", "-1"])
+    assert e.value.code == 2
+    assert "--update-threads" in capsys.readouterr().err
+
+
 def test_a_negative_thread_count_in_a_run_folder_is_one_line_error(tmp_path, toy_cfg, capsys):
     import yaml
 

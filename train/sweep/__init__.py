@@ -61,7 +61,7 @@ record had not caught up when the driver died). Metrics reported to Tune while t
 evaluation; at the end ``eval_<track>_<condition>_{mse,crash_rate,final_error}``.
 
 Threads: every trial gets ``cpus_per_trial`` CPUs from Ray, and numba and torch use that many
-threads inside it. Where the trials run (a local Ray or a cluster) and what is shipped:
+threads inside it (PPO on more than one CPU: torch on one thread in rollouts, ``trial._fix_threads``). Where the trials run (a local Ray or a cluster) and what is shipped:
 ``evaluate.cluster`` and docs/SWEEPS.md.
 
 The package: ``spec`` (the sweep file), ``trial`` (one trial), ``summary`` (the tables and the

@@ -53,10 +53,12 @@ _FLAGS = {"algo": "--algo", "env_id": "--env", "entry": "--entry", "residual": "
 def train_command(base: dict, params: dict, cpus: int = 1) -> str | None:
     """The ``python -m train`` command that trains the trial ``params`` of a sweep with ``base``
     (the same configuration: the test builds both) on the trial's ``cpus`` threads (torch and
-    the env kernels, as ``run_trial`` fixes them), or None when a key has no flag."""
+    the env kernels, split by phase for PPO on more than one CPU, as ``run_trial`` fixes them),
+    or None when a key has no flag."""
     import shlex
 
     merged = _deep_merge(_nested(base), _nested(params))
+    algo = merged.get("algo") or "ppo"
     args = ["python", "-m", "train"]
     if merged.get("config_file"):
         args += ["--config", str(merged["config_file"])]
@@ -70,7 +72,9 @@ def train_command(base: dict, params: dict, cpus: int = 1) -> str | None:
         args += ["--hp", f"{k}={_value_text(hp[k])}"]
     if merged:  # env_kwargs and the like: no flag that sets them whole
         return None
-    return " ".join(shlex.quote(a) for a in args) + f" --threads {cpus} --numba-threads {cpus}"
+    threads = (f" --threads 0 --update-threads {cpus}" if _splits_phases(algo, cpus)
+               else f" --threads {cpus}")
+    return " ".join(shlex.quote(a) for a in args) + threads + f" --numba-threads {cpus}"
 
 
 def config_label(params: dict) -> str:
@@ -212,9 +216,30 @@ def _trial_summary(run_dir: Path) -> dict:
 
 def _fix_threads(cfg, threads: dict) -> None:
     """A trial trains on the threads its worker was given (``set_worker_threads``: the trial's
-    CPUs), fixed for both phases: trials share the machine."""
-    cfg.threads = threads.get("torch_threads", cfg.threads)
+    CPUs): trials share the machine. With one CPU, torch and the env kernels run on it in both
+    phases. With more, a PPO trial splits its phases as ``python -m train`` does (torch on one
+    thread in rollouts and on the trial's CPUs in the updates, the env kernels on the trial's
+    CPUs): ``threads = 0`` with ``update_threads`` fixed to the trial's CPUs, not to the
+    machine's cores or load (the same trial trains the same policy anywhere)."""
+    torch_threads = threads.get("torch_threads", cfg.threads)
     cfg.numba_threads = threads.get("numba_threads", cfg.numba_threads)
+    if _splits_phases(cfg.algo, torch_threads):
+        cfg.threads = 0
+        cfg.update_threads = int(torch_threads)
+    else:
+        cfg.threads = torch_threads
+
+
+def _splits_phases(algo: str, cpus) -> bool:
+    """Whether a trial of ``algo`` on ``cpus`` threads splits rollouts and updates (an
+    on-policy algorithm with more than one CPU; off-policy ones interleave the two)."""
+    if cpus is None or int(cpus) <= 1:
+        return False
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    from train.run import algo_class
+
+    return issubclass(algo_class(algo), OnPolicyAlgorithm)
 
 
 def run_trial(params: dict, sweep: dict, report: Callable[[dict], None] | None = None) -> dict:
