@@ -195,12 +195,24 @@ def _check_hyperparams(algo: str, hp: dict, source: str) -> None:
             fail(PROG, choice_message(source, k, sorted(params), f"{algo.upper()} hyperparameter"))
 
 
-def _checked_threads(cfg):
-    """``cfg`` with its thread counts checked (they may come from a run folder's config.yml)."""
+def _checked_threads(cfg, update_threads_given: bool = False):
+    """``cfg`` with its thread counts checked (they may come from a run folder's config.yml);
+    ``--update-threads`` only where there is a per-phase split for it to set."""
     for name in ("threads", "numba_threads", "update_threads"):
         v = getattr(cfg, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             fail(PROG, f"{name} must be an integer >= 0 (0: chosen per phase), got {v!r}")
+    if update_threads_given and cfg.update_threads > 0:
+        from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+        from train.run import algo_class
+
+        if cfg.threads != 0:
+            fail(PROG, f"argument --update-threads: sets the updates' count of the per-phase "
+                       f"split, which --threads {cfg.threads} replaces (use --threads 0)")
+        if not issubclass(algo_class(cfg.algo), OnPolicyAlgorithm):
+            fail(PROG, f"argument --update-threads: {cfg.algo} has no separate update phase "
+                       "(it runs torch on one thread)")
     return cfg
 
 
@@ -235,7 +247,7 @@ def resolve(args: argparse.Namespace):
                   "device", "verbose", "progress_bar", "checkpoint_freq", "eval_freq"):
             if overrides.get(k) is not None:
                 setattr(cfg, k, overrides[k])
-        return _checked_threads(cfg)
+        return _checked_threads(cfg, args.update_threads is not None)
     algo = args.algo or "ppo"
     env_id = args.env_id or "quad_env/RandomTrack-v0"
     _check_env_id(env_id)
@@ -276,7 +288,7 @@ def resolve(args: argparse.Namespace):
         if cfg.residual is not None and not isinstance(e, TypeError):
             flag = "--residual-scale/--residual-gate/--include-estimates (or the entry's residual settings)"
         fail(PROG, f"argument {flag}: {cfg.env_id} with {cfg.env_kwargs}: {type(e).__name__}: {e}")
-    return _checked_threads(cfg)
+    return _checked_threads(cfg, args.update_threads is not None)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -197,6 +197,8 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     cfg = build_config(algo="ppo", env_id="quad_env/RandomTrack-v0", residual=residual,
                        overrides=small, entry=entry)
     cfg.hyperparams = {**cfg.hyperparams, "n_steps": 64, "batch_size": 256, "n_epochs": 1}
+    if residual is not None:  # the built configuration carries the entry's gate (or none)
+        assert cfg.residual_gate == (None if entry.endswith("-wind-validated") else [0.5, 1.0])
     summary = train(cfg)
     assert summary["status"] == "completed" and summary["num_timesteps"] >= 1024
     assert summary["history"] and summary["history"][0]["track"] == "hover"

@@ -158,6 +158,17 @@ def test_the_command_line_fixes_the_updates_thread_count(tmp_path, toy_cfg, caps
         build_parser().parse_args(["--update-threads", "-1"])
     assert e.value.code == 2
     assert "--update-threads" in capsys.readouterr().err
+    # nothing for it to set: fixed threads, or an off-policy algorithm
+    sac_cfg = tmp_path / "sac.yml"
+    sac_cfg.write_text(toy.TOY_SAC_CONFIG)
+    for argv, says in ((["--algo", "ppo", "--config", str(toy_cfg), "--threads", "2"], "--threads 2"),
+                       (["--algo", "sac", "--config", str(sac_cfg)], "sac has no separate update")):
+        args = build_parser().parse_args(argv + ["--env", toy.TOY_ID, "--out", str(tmp_path / "x"),
+                                                 "--update-threads", "2"])
+        with pytest.raises(SystemExit) as e:
+            resolve(args)
+        assert e.value.code == 2
+        assert says in capsys.readouterr().err
 
 
 def test_a_negative_thread_count_in_a_run_folder_is_one_line_error(tmp_path, toy_cfg, capsys):

@@ -432,11 +432,13 @@ quad_env/RandomTrack-v0:residual-frozen-norm-slow:
   learning_rate: !!float 2e-5
 
 # The validated residual in wind, without the gate (session 12). The gate g = min(1, |e_p| / 0.5
-# + |e_v| / 1) fades the residual out near the reference, so it cannot hold a steady correction:
-# a mean wind of 5 m/s needs about 2.5 m/s^2 of acceleration against the Mambo's drag (parasitic
-# 0.11 N and rotor drag 0.05 N at hover speed, on 0.063 kg); with the 3 m/s^2 scale a gated
-# residual can give it only where g >= 0.83, i.e. with about 0.4 m of error left. The base has no
-# integral action in x and y, so that offset is the wind's whole cost to it (helix-wind 0.20 m^2).
+# + |e_v| / 1) fades the residual out near the reference, so its correction shrinks with the
+# error and cannot remove a steady offset. A mean wind of 5 m/s takes about 2.5 m/s^2 against the
+# Mambo's drag (parasitic 0.11 N and rotor drag 0.05 N at hover speed, on 0.063 kg); the base,
+# with no integral action in x and y, hovers 0.78 m downwind in it (flown: Hover-v0, mambo-aero,
+# constant 5 m/s; 0.56 m at 4 m/s, the "gusty" mean). Its position loop's stiffness is about
+# 3.1 m/s^2 per m, so a gated residual at the 3 m/s^2 scale holds 3.1 e + 3 min(1, e / 0.5) =
+# 2.5 at e = 0.27 m; an ungated one can remove the offset.
 # Here the residual is ungated and trained with the aerodynamics and a 0-8 m/s wind (the
 # `residual-wind` pilot's distribution, ramped with the curriculum) and chosen on the validation
 # set, which then has wind too.

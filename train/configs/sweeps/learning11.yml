@@ -1,7 +1,8 @@
 # Session 12: the validated residual in wind, ungated (`residual-wind-validated` in
-# train/configs/ppo.yml: the gate held the residual to a proportional correction that leaves
-# about 0.4 m of steady error in a 5 m/s wind). Seeds 0, 1 and 2, 30 minutes per model, 1 CPU per
-# trial (both at once on 2 cores); the final evaluation flies each trial's best/ model.
+# train/configs/ppo.yml: the gate holds the residual to a correction that fades with the error,
+# about 0.27 m of the base's 0.78 m offset left in a 5 m/s wind). Seeds 0, 1 and 2, 30 minutes
+# per model, 1 CPU per trial (two at a time on 2 cores); the final evaluation flies each trial's
+# best/ model.
 #
 #   python -m train sweep --config train/configs/sweeps/learning11.yml --out runs/sweeps/learning11
 #   python -m train sweep --out runs/sweeps/learning11 --resume       # after an interruption
