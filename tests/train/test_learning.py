@@ -164,6 +164,7 @@ def test_curriculum_schedule_and_application(tmp_path):
     ("adaptive", "quad_env/RandomTrack-v0:residual-frozen-norm"),
     ("adaptive", "quad_env/RandomTrack-v0:residual-frozen-norm-slow"),
     ("adaptive", "quad_env/RandomTrack-v0:residual-wind-validated"),
+    ("adaptive", "quad_env/RandomTrack-v0:residual-wind-gated"),
     (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-h12"),
     (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-oracle"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-heavy4"),
@@ -172,7 +173,7 @@ def test_curriculum_schedule_and_application(tmp_path):
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
     assert key == entry and hp["policy"] == ALIAS
-    third = entry.endswith(("-validated", "-big-batch", "-slow", "-frozen-norm"))
+    third = entry.endswith(("-validated", "-gated", "-big-batch", "-slow", "-frozen-norm"))
     # session 12: the validated residual in wind has no gate (it must hold a steady correction)
     assert hp.get("residual_gate", [0.5, 1.0]) == (None if entry.endswith("-wind-validated")
                                                    else [0.5, 1.0])

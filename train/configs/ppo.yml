@@ -445,7 +445,7 @@ quad_env/RandomTrack-v0:residual-frozen-norm-slow:
 quad_env/RandomTrack-v0:residual-wind-validated:
   <<: *residual_validated
   residual_gate: null
-  env_kwargs:
+  env_kwargs: &wind_validated_env
     params: mambo-aero
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
     max_position_error: 10.0
@@ -453,3 +453,11 @@ quad_env/RandomTrack-v0:residual-wind-validated:
     reward_weights: {alive: 1.0, position: 0.5, position_exp: 1.0, position_squared: 1.0, velocity: 0.1, smoothness: 0.05, termination: 100.0}
     track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
     randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 1.0, event_at_start: 0.5, aero_scale: [0.0, 1.5], wind: [0.0, 8.0]}
+
+# The same with the gate kept (session 12): the ungated residual-wind-validated made the nominal
+# helix 4.6x worse (seeds 0 and 1, best/ models: a steady bias where the gate would have held it
+# at zero), so here the residual keeps residual-validated's gate and is trained in the same wind;
+# the gate still lets it take about two thirds of the base's steady wind offset.
+quad_env/RandomTrack-v0:residual-wind-gated:
+  <<: *residual_validated
+  env_kwargs: *wind_validated_env
