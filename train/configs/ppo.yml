@@ -254,7 +254,8 @@ quad_env/RandomTrack-v0:scratch-tt100-heavy4:
 # The same with the heavy entry's 1 m episode end and no linear position term (session 12):
 # learning8 gave the `thrust_torque` learner the 4 m end, with which the `ctbr` learners of
 # learning7 never learned to hover; the 1 m end is the setting under which the `ctbr` learner
-# flew the nominal tracks (learning6).
+# flew the nominal tracks (learning6). Seeds 0 and 1 fly helix-uncertain through the 51x jump
+# (0/20 crashed) and crash every figure8-uncertain flight (docs/LEARNING.md, "Session 12").
 quad_env/RandomTrack-v0:scratch-tt100-heavy:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
