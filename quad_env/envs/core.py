@@ -204,6 +204,18 @@ class EnvConfig:
                 weights[k] = _num(f"reward_weights[{k!r}]", v)
         self.reward_weights = weights
         self.max_position_error = _num("max_position_error", max_position_error, positive=True)
+        self.catch_up_time = _num("catch_up_time", o.catch_up_time, lo=0.0)
+        if self.catch_up_time > 0.0:
+            if o.catch_up_error is None:
+                raise ValueError(f"catch_up_time={o.catch_up_time!r} needs catch_up_error (m)")
+            self.catch_up_error = _num("catch_up_error", o.catch_up_error, positive=True)
+            if self.catch_up_error < self.max_position_error:
+                raise ValueError(f"catch_up_error must be >= max_position_error "
+                                 f"({self.max_position_error!r}), got {o.catch_up_error!r}")
+        elif o.catch_up_error is not None:
+            raise ValueError(f"catch_up_error={o.catch_up_error!r} needs catch_up_time > 0 (s)")
+        else:
+            self.catch_up_error = self.max_position_error
         self.max_velocity_error = _num("max_velocity_error", max_velocity_error, positive=True)
         self.max_body_rate = _num("max_body_rate", max_body_rate, positive=True)
         self.ground_altitude = None if ground_altitude is None else _num(
@@ -230,6 +242,12 @@ class EnvConfig:
         self.obs_layout = self.obs_options.layout()
         self.obs_dim = rec.OBS_DIM + self.obs_options.extra_dim
         self.obs_low, self.obs_high = self._bounds()
+
+    @property
+    def position_error_bound(self) -> float:
+        """The observation's bound on the position error (m): the largest error an episode
+        can reach before it ends."""
+        return max(self.max_position_error, self.catch_up_error)
 
     # ------------------------------------------------------------------------------------------
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -272,6 +290,7 @@ class EnvConfig:
         self._pack_estimator(g)
         g[rec.CFG_W:rec.CFG_W + rec.N_TERMS] = [self.reward_weights[k] for k in rec.REWARD_TERMS]
         g[rec.CFG_MAX_PERR] = self.max_position_error
+        g[rec.CFG_CATCH_UP:rec.CFG_CATCH_UP + 2] = self.catch_up_error, self.catch_up_time
         g[rec.CFG_MAX_VERR] = self.max_velocity_error
         g[rec.CFG_MAX_RATE] = self.max_body_rate
         if self.ground_altitude is not None:

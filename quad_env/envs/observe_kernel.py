@@ -10,11 +10,11 @@ import numba as nb
 
 from quad_env import wind as W
 from quad_env.sensors import cf_update_into, imu_measure_into, pose_cf_update_into
-from quad_env.trajectories import eval_traj_into
+from quad_env.trajectories import eval_traj_into, start_time_of
 from quad_env.records import (  # the packed layouts (declared once)
-    CFG_CF, CFG_DT, CFG_EST, CFG_EXP_SCALE, CFG_GROUND_ON, CFG_GROUND_Z, CFG_HIGH, CFG_HIST,
-    CFG_IMU_ON, CFG_LOW, CFG_MAXSTEPS, CFG_MAX_PERR, CFG_MAX_RATE, CFG_MAX_VERR, CFG_PRIV, CFG_PRM,
-    CFG_PV_DT, CFG_PV_K, CFG_W, CFG_WIND_ON, CF_NPARAM, C_EPISODE, C_KEY, C_STEP, EVD, EV_TIME, GD,
+    CFG_CATCH_UP, CFG_CF, CFG_DT, CFG_EST, CFG_EXP_SCALE, CFG_GROUND_ON, CFG_GROUND_Z, CFG_HIGH,
+    CFG_HIST, CFG_IMU_ON, CFG_LOW, CFG_MAXSTEPS, CFG_MAX_PERR, CFG_MAX_RATE, CFG_MAX_VERR,
+    CFG_PRIV, CFG_PRM, CFG_PV_DT, CFG_PV_K, CFG_W, CFG_WIND_ON, CF_NPARAM, C_EPISODE, C_KEY, C_STEP, EVD, EV_TIME, GD,
     IMU_NPARAM, IMU_NSTATE, N_TERMS, OBS_DIM, O_ACC, O_MODE, O_PERR, O_PREV, O_RATES, O_RD, O_ROT,
     O_VERR, PRIVILEGED_TIME_CAP, PRV_INERTIA, PRV_MASS, PRV_MOTOR_LAG, PRV_TIME_TO_EVENT, PRV_WIND,
     P_AERO, P_J, P_MASS, P_TAU, REF_O_ACC, REF_O_MODE, REF_O_POS, REF_O_RD, REF_O_VEL, STATE_DIM,
@@ -105,8 +105,9 @@ def _base_observation(i, x, cfg, obs, ref, ep0, ep1, ep2, ev0, ev1, ev2, raw):
 
 
 @nb.njit(inline="always", **_JIT)
-def _termination(x, cfg, kind, finite, ep0, ep1, ep2, ev0, ev1, ev2):
-    """The termination code (``records.TERMINATION_REASONS`` index) of this state."""
+def _termination(x, cfg, kind, finite, t, ep0, ep1, ep2, ev0, ev1, ev2):
+    """The termination code (``records.TERMINATION_REASONS`` index) of this state at time
+    ``t`` (s)."""
     if kind == 2:
         return TERM_INVALID
     if kind != 1 and kind != 3:
@@ -118,7 +119,13 @@ def _termination(x, cfg, kind, finite, ep0, ep1, ep2, ev0, ev1, ev2):
     if (abs(x[X_RATE]) > cfg[CFG_MAX_RATE] or abs(x[X_RATE + 1]) > cfg[CFG_MAX_RATE]
             or abs(x[X_RATE + 2]) > cfg[CFG_MAX_RATE]):
         return TERM_BODY_RATE
-    if (math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2) > cfg[CFG_MAX_PERR]
+    max_perr = cfg[CFG_MAX_PERR]
+    if cfg[CFG_CATCH_UP + 1] > 0.0:
+        # NaN (no start) fails both comparisons: the plain bound
+        since = t - start_time_of(int(x[X_CODE]), x[X_COEF:X_COEF + TRAJ_PARAMS])
+        if since >= 0.0 and since < cfg[CFG_CATCH_UP + 1]:
+            max_perr = cfg[CFG_CATCH_UP]
+    if (math.sqrt(ep0 * ep0 + ep1 * ep1 + ep2 * ep2) > max_perr
             or math.sqrt(ev0 * ev0 + ev1 * ev1 + ev2 * ev2) > cfg[CFG_MAX_VERR]):
         return TERM_OUT_OF_BOUNDS
     return TERM_NONE
@@ -231,7 +238,7 @@ def _observe(i, X, C, cfg, obs, Y, rew, term, trunc, kind, da2, wk):
                       wk[WK_RAW:WK_RAW + OBS_DIM])
     if kind != 3 and obs.shape[1] > OBS_DIM:
         _observe_extras(i, X, C, cfg, obs, wk)
-    code = _termination(x, cfg, kind, finite, ep0, ep1, ep2, ev0, ev1, ev2)
+    code = _termination(x, cfg, kind, finite, t, ep0, ep1, ep2, ev0, ev1, ev2)
     rew[i] = _reward_terms(y, x, cfg, ref, kind, finite, code, da2, ep0, ep1, ep2, ev0, ev1, ev2)
     term[i] = code != TERM_NONE
     ms = cfg[CFG_MAXSTEPS]

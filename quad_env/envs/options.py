@@ -73,6 +73,17 @@ class EnvOptions:
                        "`\"crazyflie\"`, `\"crazyflie-aero\"`), default the scenario's "
                        "(Parrot Mambo).")
     max_position_error: float = _opt(10.0, "termination: position error (m).")
+    catch_up_error: float | None = _opt(None, "termination: the position error (m) allowed "
+                                        "instead of `max_position_error` for `catch_up_time` "
+                                        "after the reference leaves its start (the velocity "
+                                        "step of the paper's helix and figure-8 and of the "
+                                        "family tracks), so that a training episode can fly "
+                                        "the catch-up after a step it cannot follow within "
+                                        "`max_position_error`; >= `max_position_error`. The "
+                                        "observation's position-error bound is the larger of "
+                                        "the two.")
+    catch_up_time: float = _opt(0.0, "how long `catch_up_error` applies after the "
+                                "reference's start (s); 0: never.")
     max_velocity_error: float = _opt(20.0, "termination: velocity error (m/s).")
     max_body_rate: float = _opt(35.0, "termination: body rate (rad/s).")
     ground_altitude: float | None = _opt(0.0, "termination: the ground (NED z, m); None: no "

@@ -68,8 +68,9 @@ _DOC_COMMON = r"""
     `privileged_motor_lag` (s), `privileged_time_to_event` (s to the next parameter event, 30 if
     none), `privileged_wind` (3, the wind in force, NED m/s; zero without `wind=`)).
 
-    Bounds: `+-max_position_error`, `+-max_velocity_error`, `+-1` for rotations and actions,
-    `+-1.5 max_body_rate` for the rates, and fixed generous bounds for the reference terms
+    Bounds: `+-max_position_error` (`+-catch_up_error` if larger), `+-max_velocity_error`,
+    `+-1` for rotations and actions, `+-1.5 max_body_rate` for the rates, and fixed generous
+    bounds for the reference terms
     (50 m/s^2, 500 m/s^3, 5000 m/s^4, yaw 100 rad / 50 rad/s / 500 rad/s^2, `w_d` 50 rad/s,
     `w_d_dot` 1000 rad/s^2). Values are clipped into the box (only sensor noise or an exotic
     reference can reach its edges: the episode terminates when the true errors or rates leave
@@ -104,7 +105,9 @@ _DOC_COMMON = r"""
     `terminated` with `info["termination"]` naming the reason (None while flying):
     `"non_finite"` (state not finite), `"crash"` (altitude below `ground_altitude`),
     `"body_rate_limit"` (a true body rate beyond `max_body_rate`), `"out_of_bounds"`
-    (`|p - p_ref| > max_position_error` or `|v - p_ref_dot| > max_velocity_error`),
+    (`|p - p_ref| > max_position_error` or `|v - p_ref_dot| > max_velocity_error`; for
+    `catch_up_time` after the reference leaves its start, `catch_up_error` in place of
+    `max_position_error`),
     `"invalid_action"` (vector env only: the single env raises `ValueError`).
     `truncated` from the time limit: `max_episode_steps` of the registration is the scenario's
     duration times `ctrl_freq` (pass `max_episode_steps` to `gym.make` with another

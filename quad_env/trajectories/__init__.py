@@ -61,7 +61,8 @@ from quad_env.trajectories.base import (
     REF_JERK, REF_POS, REF_RD, REF_SNAP, REF_VEL, REF_WD, REF_WD_DOT, REF_YAW, REF_YAW_ACC,
     REF_YAW_RATE, TRAJ_OUT, TRAJ_PARAMS, Trajectory, TrajectorySample,
 )
-from quad_env.trajectories.evaluator import _eval_many, eval_traj_batch, eval_traj_into
+from quad_env.trajectories.evaluator import (_eval_many, eval_traj_batch, eval_traj_into,
+                                              start_time_of)
 from quad_env.trajectories.figure8 import Figure8
 from quad_env.trajectories.flip import Flip
 from quad_env.trajectories.helix import EllipticalHelix

@@ -18,9 +18,9 @@ from quad_env.trajectories.figure8 import _eval_figure8
 from quad_env.trajectories.flip import _eval_flip
 from quad_env.trajectories.helix import _eval_helix
 from quad_env.trajectories.hover import _eval_hover
-from quad_env.trajectories.random_smooth import _eval_random_smooth
+from quad_env.trajectories.random_smooth import _RS_START, _eval_random_smooth
 
-__all__ = ["eval_traj_into", "eval_traj_batch"]
+__all__ = ["eval_traj_into", "eval_traj_batch", "start_time_of"]
 
 
 @nb.njit(**_JIT)
@@ -51,6 +51,18 @@ def eval_traj_into(code, coeffs, t, out):
     else:
         for i in range(TRAJ_OUT):
             out[i] = np.nan
+
+
+@nb.njit(**_JIT)
+def start_time_of(code, coeffs):
+    """When an encoded trajectory leaves its start point (s): the velocity step of a helix or
+    figure-8, the end of a random smooth track's hold; NaN for kinds without one (hover, the
+    flip)."""
+    if code == CODE_HELIX or code == CODE_FIGURE8:
+        return coeffs[3]
+    if code == CODE_RANDOM_SMOOTH:
+        return coeffs[_RS_START]
+    return np.nan
 
 
 #: one trajectory at the times ``t`` (``Trajectory.evaluate``; serial: one vehicle)

@@ -485,3 +485,74 @@ def test_ctbr_rate_loop_uses_the_nominal_or_the_true_inertia(mode):
     np.testing.assert_allclose(tau, expected, rtol=1e-6, atol=1e-12)
     with pytest.raises(ValueError, match="ctbr_inertia"):
         gym.make("quad_env/Hover-v0", action_type="ctbr", ctbr_inertia="measured")
+
+
+def _end_time(env, action, t_max=20.0):
+    """Hold ``action`` from a seeded reset until the episode ends; (end time, info)."""
+    env.reset(seed=0)
+    info = {}
+    for _ in range(int(round(t_max / env.unwrapped.ctrl_dt))):
+        _, _, term, _, info = env.step(action)
+        if term:
+            return info["time"], info
+    return None, info
+
+
+def _reference_leaves(bound, t0=10.0, dt=0.005):
+    """The first control time at which the figure-8 reference is farther than ``bound`` (m)
+    from its start point (where a hovering vehicle stays)."""
+    traj = trajectories.Figure8()
+    t = t0 + dt * np.arange(1, 400)
+    d = np.linalg.norm(traj.evaluate(t).position - traj.evaluate(0.0).position, axis=-1)
+    return t[np.argmax(d > bound)]
+
+
+def test_catch_up_widens_the_position_end_for_a_while_after_the_reference_start():
+    """``catch_up_error`` / ``catch_up_time``: for ``catch_up_time`` after the reference leaves
+    its start (the figure-8's 5.6 m/s step at 10 s) the episode ends at ``catch_up_error``
+    instead of ``max_position_error``; then the plain bound is back. A hovering vehicle is left
+    behind by the reference, so its episode ends when the reference is that far away."""
+    def env(**kw):
+        return gym.make("quad_env/Figure8-v0", max_position_error=1.0, **kw)
+
+    plain = env()
+    hover = plain.unwrapped.wrench_to_action(plain.unwrapped.nominal_params.weight, np.zeros(3))
+    t_end, info = _end_time(plain, hover)
+    assert info["termination"] == "out_of_bounds"
+    assert t_end == pytest.approx(_reference_leaves(1.0), abs=0.006)
+    wide = env(catch_up_error=5.0, catch_up_time=3.0)
+    t_end, info = _end_time(wide, hover)
+    assert info["termination"] == "out_of_bounds" and t_end > 10.5
+    assert t_end == pytest.approx(_reference_leaves(5.0), abs=0.006)
+    assert np.linalg.norm(info["position_error"]) > 5.0
+    # a short window: the vehicle is still > 1 m behind when it closes, and the episode ends
+    # there
+    short = env(catch_up_error=20.0, catch_up_time=0.5)
+    t_end, info = _end_time(short, hover)
+    assert t_end == pytest.approx(10.5, abs=1e-9)
+    assert 1.0 < np.linalg.norm(info["position_error"]) < 20.0
+    # the observation's bound is the wider one
+    L = wide.unwrapped.obs_layout
+    assert np.all(wide.observation_space.high[L["position_error"]] == 5.0)
+    assert np.all(plain.observation_space.high[L["position_error"]] == 1.0)
+
+
+def test_catch_up_does_not_apply_to_a_reference_without_a_start():
+    """Hover has no start: the same episode end as without the option."""
+    fall = np.array([-1.0, 0.0, 0.0, 0.0], np.float32)
+    ends = [_end_time(gym.make("quad_env/Hover-v0", max_position_error=0.5, **kw), fall)
+            for kw in ({}, dict(catch_up_error=5.0, catch_up_time=30.0))]
+    assert ends[0][0] is not None and ends[0][0] == ends[1][0]
+    assert ends[0][1]["termination"] == ends[1][1]["termination"] == "out_of_bounds"
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(catch_up_time=1.0), "catch_up_error"),
+    (dict(catch_up_error=3.0), "catch_up_time"),
+    (dict(catch_up_error=0.5, catch_up_time=1.0, max_position_error=1.0), "catch_up_error"),
+    (dict(catch_up_error=3.0, catch_up_time=-1.0), "catch_up_time"),
+    (dict(catch_up_error=float("nan"), catch_up_time=1.0), "catch_up_error"),
+])
+def test_bad_catch_up_options_raise_naming_the_argument(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        gym.make("quad_env/RandomTrack-v0", **kwargs)

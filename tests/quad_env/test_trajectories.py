@@ -75,6 +75,17 @@ def test_encode_shape_dtype_and_decode_round_trip(name):
     assert code2 == code and np.array_equal(coeffs2, coeffs)
 
 
+def test_start_time_of_is_when_the_reference_leaves_its_start():
+    """``start_time_of(code, coeffs)``: the helix's and figure-8's velocity step, the end of a
+    random track's hold; NaN for the kinds without one."""
+    for name in ("helix", "figure8", "random", "random_yaw_start"):
+        traj = ALL_KINDS[name]
+        assert tr.start_time_of(*traj.encode()) == traj.start_time
+    assert tr.EllipticalHelix().start_time == 10.0 and ALL_KINDS["random_yaw_start"].start_time == 2.0
+    for name in ("hover", "flip"):
+        assert math.isnan(tr.start_time_of(*ALL_KINDS[name].encode()))
+
+
 def test_codes_are_distinct_and_zero_is_invalid():
     codes = {type(t).code for t in ALL_KINDS.values()}
     assert len(codes) == 5 and 0 not in codes

@@ -169,6 +169,7 @@ def test_curriculum_schedule_and_application(tmp_path):
     (None, "quad_env/RandomTrack-v0:scratch-ctbr50-heavy4-oracle"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-heavy4"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-heavy"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
@@ -217,10 +218,16 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     if "heavy" in entry:  # session 11: the inertia jump often, to 10-60x (YAML merge keys)
         assert hp["env_kwargs"]["randomize"]["event_inertia"] == [10.0, 60.0]
         assert hp["eval_tracks"][0] == "validation"
-        # the heavy4 entries end at 4 m; session 12's scratch-tt100-heavy at the heavy entry's 1 m
-        assert hp["env_kwargs"]["max_position_error"] == (1.0 if entry.endswith("-heavy") else 4.0)
-        assert hp["env_kwargs"]["reward_weights"]["position"] == (
-            0.0 if entry.endswith("-heavy") else 0.1)
+        # the heavy4 entries end at 4 m; session 12's scratch-tt100-heavy at the heavy entry's
+        # 1 m, session 13's catch-up entry too but at 5 m for 3 s after the track's start
+        one_metre = entry.endswith(("-heavy", "-catchup"))
+        assert hp["env_kwargs"]["max_position_error"] == (1.0 if one_metre else 4.0)
+        assert hp["env_kwargs"]["reward_weights"]["position"] == (0.0 if one_metre else 0.1)
+        assert (hp["env_kwargs"].get("catch_up_error"), hp["env_kwargs"].get("catch_up_time")) == (
+            (5.0, 3.0) if entry.endswith("-catchup") else (None, None))
+    if entry.endswith("-catchup"):  # the widened end is the training env's, not the policy's
+        assert cfg.env_kwargs["catch_up_time"] == 3.0
+        assert "catch_up_time" not in cfg.policy_env_kwargs()
     if residual is None and cfg.env_kwargs["action_type"] == "ctbr":
         # a ctbr policy is refused on an env with another action type
         with pytest.raises(ValueError, match="action_type 'ctbr'"):

@@ -268,6 +268,28 @@ quad_env/RandomTrack-v0:scratch-tt100-heavy:
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
   curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
 
+# ... and room for the catch-up after a velocity step (session 13): every figure8-uncertain
+# flight of scratch-tt100-heavy crashes right at the 5.6 m/s step with the 51x jump (the
+# training-time evaluation's reward there is that of the 10 s hover before it). Behind a
+# 5.6 m/s step a vehicle falls ~2.8 m back before its first half second is out; the adaptive
+# controller's own catch-up on figure8-uncertain peaks at 3.4 m (t = 11 s) and is back under
+# 1 m at 12.1 s. With the 1 m end every such training episode ended within ~0.2 s of its step,
+# so no catch-up was ever flown. Here the end is 5 m for the first 3 s after the track's start
+# (`catch_up_error`, `catch_up_time`), then 1 m again.
+quad_env/RandomTrack-v0:scratch-tt100-catchup:
+  <<: *scratch_ctbr50_heavy4
+  env_kwargs:
+    <<: *heavy_env
+    action_type: thrust_torque
+    action_repeat: 2
+    catch_up_error: 5.0
+    catch_up_time: 3.0
+  eval_env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
+
 quad_env/RandomTrack-v0:scratch-tt200-heavy4:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
