@@ -203,14 +203,12 @@ def _checked_threads(cfg, update_threads_given: bool = False):
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             fail(PROG, f"{name} must be an integer >= 0 (0: chosen per phase), got {v!r}")
     if update_threads_given and cfg.update_threads > 0:
-        from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
-
-        from train.run import algo_class
+        from train.run import is_on_policy
 
         if cfg.threads != 0:
             fail(PROG, f"argument --update-threads: sets the updates' count of the per-phase "
                        f"split, which --threads {cfg.threads} replaces (use --threads 0)")
-        if not issubclass(algo_class(cfg.algo), OnPolicyAlgorithm):
+        if not is_on_policy(cfg.algo):
             fail(PROG, f"argument --update-threads: {cfg.algo} has no separate update phase "
                        "(it runs torch on one thread)")
     return cfg

@@ -31,7 +31,7 @@ from typing import Any
 from train.checkpoint import save_model_dir, write_json_atomic
 from train.config import TrainConfig, parse_kwargs, resolve_schedule
 
-__all__ = ["train", "ALGOS", "algo_class", "write_config", "read_config"]
+__all__ = ["train", "ALGOS", "algo_class", "is_on_policy", "write_config", "read_config"]
 
 ALGOS = ("ppo", "sac")
 
@@ -45,6 +45,15 @@ def algo_class(name: str):
         return {"ppo": sb3.PPO, "sac": sb3.SAC}[name.lower()]
     except KeyError:
         raise ValueError(f"unknown algorithm {name!r}; known: {', '.join(ALGOS)}") from None
+
+
+def is_on_policy(name: str) -> bool:
+    """Whether the algorithm ``name`` collects a rollout, then updates on it (PPO): the two
+    phases that ``--threads 0`` gives their own thread counts. Off-policy ones (SAC)
+    interleave them step by step."""
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+    return issubclass(algo_class(name), OnPolicyAlgorithm)
 
 
 def _algo_kwargs(cfg: TrainConfig) -> dict:
@@ -211,7 +220,6 @@ def train(cfg: TrainConfig, *, resume: bool = False, callbacks: list | None = No
     none is intact. ``cfg.timesteps`` is rounded up to whole rollouts (said when it changes)."""
     import numba
     import torch
-    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
     import train.policies  # noqa: F401 (registers the AsymmetricMlpPolicy alias)
     from quad_env.threads import max_threads
@@ -220,7 +228,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, callbacks: list | None = No
     log = log or _print
     out = Path(cfg.out)
     Algo = algo_class(cfg.algo)
-    on_policy = issubclass(Algo, OnPolicyAlgorithm)
+    on_policy = is_on_policy(cfg.algo)
     if int(cfg.threads) == 0 and on_policy and int(cfg.update_threads) == 0:
         cfg.update_threads = max_threads()  # written to config.yml: a resume keeps it
     elif resume and int(cfg.threads) == 0 and on_policy and cfg.update_threads != max_threads():

@@ -18,7 +18,7 @@ from quad_env import threads as qt  # noqa: E402
 from tests.train import toy  # noqa: E402
 from train.callbacks import PhaseThreads, set_threads  # noqa: E402
 from train.config import build_config  # noqa: E402
-from train.run import train  # noqa: E402
+from train.run import is_on_policy, train  # noqa: E402
 
 
 class Seen(BaseCallback):
@@ -114,6 +114,14 @@ def test_train_gives_the_caller_its_threads_back(tmp_path, toy_cfg, two_cores):
     numba.set_num_threads(1)
     _train_toy(tmp_path, toy_cfg, sb3.PPO, two_cores)
     assert torch.get_num_threads() == 1 and numba.get_num_threads() == 1
+
+
+def test_only_on_policy_algorithms_have_a_rollout_and_an_update_phase():
+    """The one test of the split that the training command, its argument check and a sweep
+    trial's equivalent command all ask."""
+    assert is_on_policy("ppo") and is_on_policy("PPO") and not is_on_policy("sac")
+    with pytest.raises(ValueError, match="unknown algorithm 'td3'"):
+        is_on_policy("td3")
 
 
 def test_sac_updates_stay_on_one_torch_thread(tmp_path, two_cores):

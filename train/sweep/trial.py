@@ -235,11 +235,9 @@ def _splits_phases(algo: str, cpus) -> bool:
     on-policy algorithm with more than one CPU; off-policy ones interleave the two)."""
     if cpus is None or int(cpus) <= 1:
         return False
-    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+    from train.run import is_on_policy
 
-    from train.run import algo_class
-
-    return issubclass(algo_class(algo), OnPolicyAlgorithm)
+    return is_on_policy(algo)
 
 
 def run_trial(params: dict, sweep: dict, report: Callable[[dict], None] | None = None) -> dict:
