@@ -273,11 +273,12 @@ quad_env/RandomTrack-v0:scratch-tt100-heavy:
 # training-time evaluation's reward there is that of the 10 s hover before it). Behind a
 # 5.6 m/s step a vehicle falls ~2.8 m back before its first half second is out; the adaptive
 # controller's own catch-up on figure8-uncertain peaks at 3.4 m (t = 11 s) and is back under
-# 1 m at 12.1 s. In its own training env (final aggressiveness, 512 episodes), learning10's
-# seed-0 model ended 73 % of the episodes with a 4-6 m/s step by the 1 m bound (median 1.2 s
-# after the step; 70 % and 1.5 s of the 10 with a light-to-heavy jump at it), 86 % above 6 m/s
-# (0.45 s): the catch-up is cut short before it can be learned. Here the end is 5 m for the
-# first 3 s after the track's start (`catch_up_error`, `catch_up_time`), then 1 m again.
+# 1 m at 12.1 s. In its own training env (`python -m evaluate.episode_ends RUN`: 512
+# episodes at the final aggressiveness), learning10's seed-0 model ended 80 % of the 127
+# episodes with a 4-6 m/s step by the 1 m bound (median 1.15 s after the step; 7 of the 9 with a
+# light-to-heavy jump at it, 1.5 s) and 88 % above 6 m/s (0.52 s): the catch-up is cut short
+# before it can be learned. Here the end is 5 m for the first 3 s after the track's start
+# (`catch_up_error`, `catch_up_time`), then 1 m again.
 quad_env/RandomTrack-v0:scratch-tt100-catchup:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
