@@ -484,6 +484,7 @@ ENV_CONFIG = Record("env_config", [
     Field("ctbr_true_j", 1, "1: the ctbr rate loop uses the true inertia (else the nominal)"),
     Field("catch_up", 2, "the position end after the reference's start (m) and for how long "
           "(s); 0 s: off"),
+    Field("t_fminalt", 1, "family helices stay at least this high (m); NaN: no cap"),
 ])
 (CFG_DT, CFG_SUBSTEPS, CFG_ACTION, CFG_MAXSTEPS, CFG_AUTORESET, CFG_MAX_THRUST, CFG_MAX_TORQUE,
  CFG_NMIN, CFG_NMAX, CFG_JNOM, CFG_CTBR_RATE, CFG_CTBR_GAIN, CFG_PRM, CFG_SPIN, CFG_IMU_ON,
@@ -495,7 +496,8 @@ ENV_CONFIG = Record("env_config", [
  CFG_T_YAW0, CFG_T_START, CFG_T_EXTENT, CFG_T_OMIN, CFG_T_OMAX, CFG_T_YAWMAX, CFG_T_YAWRATE,
  CFG_T_IMIN, CFG_CODE, CFG_COEF, CFG_NEV, CFG_EV, CFG_PV_K, CFG_PV_DT, CFG_HIST, CFG_PRIV,
  CFG_REPEAT, CFG_EXP_SCALE, CFG_T_FAM, CFG_T_FSPEED, CFG_T_FACC, CFG_T_FSTART, CFG_T_FSCALE,
- CFG_R_AERO, CFG_R_EV_START, CFG_R_EV_J, CFG_CTBR_TRUE_J, CFG_CATCH_UP) = ENV_CONFIG.offsets()
+ CFG_R_AERO, CFG_R_EV_START, CFG_R_EV_J, CFG_CTBR_TRUE_J, CFG_CATCH_UP,
+ CFG_T_FMINALT) = ENV_CONFIG.offsets()
 
 # codes of the env kernel
 OP_STEP, OP_RESET, OP_OBSERVE, OP_REMEASURE = 0, 1, 2, 3  # what the env kernel does to a vehicle

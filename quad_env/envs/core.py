@@ -391,6 +391,7 @@ class EnvConfig:
             g[rec.CFG_T_FACC] = t.family_acceleration
             g[rec.CFG_T_FSTART:rec.CFG_T_FSTART + 2] = t.family_start_time
             g[rec.CFG_T_FSCALE:rec.CFG_T_FSCALE + 2] = t.family_size
+            g[rec.CFG_T_FMINALT] = np.nan if t.family_min_altitude is None else t.family_min_altitude
         else:
             code, coeffs = self.trajectory.encode()
             g[rec.CFG_CODE] = code

@@ -21,7 +21,7 @@ from quad_env.records import (  # the packed layouts (declared once)
     CFG_INIT_R, CFG_INIT_REF, CFG_INIT_V, CFG_INIT_W, CFG_NEV, CFG_PRM, CFG_RAND, CFG_R_EV_JUMP,
     CFG_R_EV_P, CFG_R_EV_RAMP, CFG_R_EV_J, CFG_R_EV_START, CFG_R_EV_T, CFG_R_INIT, CFG_R_J, CFG_R_JSPREAD, CFG_R_KF,
     CFG_R_AERO, CFG_R_MASS, CFG_R_MIN_TW, CFG_R_TAU, CFG_R_WIND, CFG_R_WIND_ALT, CFG_R_WIND_SPEED, CFG_SPIN,
-    CFG_TRACK, CFG_T_AMAX, CFG_T_EXTENT, CFG_T_FACC, CFG_T_FAM, CFG_T_FSCALE, CFG_T_FSPEED,
+    CFG_TRACK, CFG_T_AMAX, CFG_T_EXTENT, CFG_T_FACC, CFG_T_FAM, CFG_T_FMINALT, CFG_T_FSCALE, CFG_T_FSPEED,
     CFG_T_FSTART, CFG_T_IMIN, CFG_T_OMAX, CFG_T_OMIN, CFG_T_P0, CFG_T_START, CFG_T_VMAX,
     CFG_T_YAW0, CFG_T_YAWMAX, CFG_T_YAWRATE, CFG_WIND, CFG_WIND_ON, C_DONE, C_EPISODE, C_KEY,
     C_STEP, EVD, EV_J, EV_KF, EV_KTAU, EV_MASS, EV_RAMP, EV_TAU, EV_TIME, IMU_NPARAM, IMU_NSTATE,
@@ -151,6 +151,9 @@ def _family_track(key, ep, cfg, family, x):
         # p = (x0 + fwd s, y0 + ay sin(w s), z0 - az cos(w s)): peak speed sqrt(fwd^2 + (A w)^2)
         ay = size * (0.25 + 0.75 * u[5])
         az = size * (0.1 + 0.4 * u[6])
+        alt_min = cfg[CFG_T_FMINALT]
+        if alt_min == alt_min:  # not NaN: the lowest point z0 + 2 az stays at -alt_min
+            az = min(az, 0.5 * max(-cfg[p0 + 2] - alt_min, 0.0))
         big = max(ay, az)
         fwd = u[7] * v
         w = math.sqrt(max(v * v - fwd * fwd, 0.0)) / big

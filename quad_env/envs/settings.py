@@ -221,7 +221,10 @@ class TrackOptions:
     random direction and a peak speed uniform in ``family_speed`` (m/s) unless the peak
     acceleration would exceed ``family_acceleration`` (m/s^2). The figure-8 has the paper's
     1:2 frequency ratio; the paper's exact tracks (start at 10 s, fixed coefficients) are
-    never drawn.
+    never drawn. A helix descends from its start by twice its vertical semi-axis (as the paper's
+    does, by 2 m): ``family_min_altitude`` (m) caps that semi-axis so that the helix stays at
+    least that high; None keeps the draw as before session 13 (from 4 m up, a third of the
+    helices of the 1-10 m size range then went below the ground).
     """
 
     v_max: float = 2.0
@@ -240,6 +243,7 @@ class TrackOptions:
     family_acceleration: float = 8.0
     family_start_time: tuple = (0.5, 3.0)
     family_size: tuple = (1.0, 8.0)
+    family_min_altitude: float | None = None
 
     def __post_init__(self) -> None:
         # RandomSmooth.sample validates its own fields; draw one to check
@@ -258,6 +262,13 @@ class TrackOptions:
                                       positive=True))
         s("family_start_time", _interval("family_start_time", self.family_start_time))
         s("family_size", _interval("family_size", self.family_size, positive=True))
+        if self.family_min_altitude is not None:
+            alt = _num("family_min_altitude", self.family_min_altitude, lo=0.0)
+            if alt >= -float(self.start_position[2]):
+                raise ValueError(f"family_min_altitude must be below the start altitude "
+                                 f"({-float(self.start_position[2])!r} m), got "
+                                 f"{self.family_min_altitude!r}")
+            s("family_min_altitude", alt)
 
     def sample(self, seed: int, episode: int) -> trajectories.RandomSmooth:
         """The track the environment flies for ``(seed, episode)``."""

@@ -303,6 +303,44 @@ def test_track_families_cover_fast_figure8s_and_helices_and_hold_out_the_paper_t
     assert n == 512
 
 
+def _lowest_altitudes(tracks, code):
+    t = np.linspace(0.0, 40.0, 2001)
+    return np.array([-trajectories.decode(c, coef).evaluate(t).position[:, 2].max()
+                     for c, coef in tracks if c == code])
+
+
+def test_family_min_altitude_keeps_the_helices_above_it_and_changes_nothing_else():
+    """The helices of the 1-10 m size range, drawn from 4 m up, go below the ground a third of
+    the time without the cap; with ``family_min_altitude=1`` every one stays at least 1 m
+    high, the other draws (figure-8s, random tracks, start times) are the same, and a helix
+    that was high enough anyway is the same bit for bit."""
+    opts = dict(family_weights=(1.0, 1.0, 2.0), family_speed=(1.0, 8.0),
+                family_acceleration=8.0, family_start_time=(0.5, 3.0), family_size=(1.0, 10.0))
+
+    def draw(**extra):
+        venv = gym.make_vec("quad_env/RandomTrack-v0", num_envs=64,
+                            track_options={**opts, **extra})
+        return _drawn_tracks(venv, 4)
+
+    free, capped = draw(), draw(family_min_altitude=1.0)
+    low_free = _lowest_altitudes(free, CODE_HELIX)
+    low_capped = _lowest_altitudes(capped, CODE_HELIX)
+    assert np.mean(low_free < 0.0) > 0.2
+    assert low_capped.min() >= 1.0 - 1e-9 and np.mean(np.isclose(low_capped, 1.0)) > 0.2
+    for (c0, k0), (c1, k1) in zip(free, capped):
+        assert c0 == c1
+        if c0 != CODE_HELIX:
+            np.testing.assert_array_equal(k0, k1)
+        else:
+            assert k0[3] == k1[3]  # the same start time
+            if -(k0[2] + k0[6]) >= 1.0:  # lowest point z0 + 2 az = c2 + az above 1 m
+                np.testing.assert_array_equal(k0, k1)
+    with pytest.raises(ValueError, match="family_min_altitude"):
+        gym.make("quad_env/RandomTrack-v0", track_options={**opts, "family_min_altitude": 4.0})
+    with pytest.raises(ValueError, match="family_min_altitude"):
+        gym.make("quad_env/RandomTrack-v0", track_options={**opts, "family_min_altitude": -1.0})
+
+
 def test_default_training_tracks_are_unchanged_random_smooth():
     venv = gym.make_vec("quad_env/RandomTrack-v0", num_envs=16)
     assert all(c == CODE_RANDOM_SMOOTH for c, _ in _drawn_tracks(venv, 2))

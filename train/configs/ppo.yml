@@ -293,6 +293,34 @@ quad_env/RandomTrack-v0:scratch-tt100-catchup:
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
   curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
 
+# ... with the paper's kind of jump more often and no helix below the ground (session 13).
+# learning13's models crash every figure8-uncertain flight into the ground 2.3-3.8 s after the
+# step (helix-uncertain: 0/20 crashed). Two things in the heavy entries' distribution: the
+# initial inertia is drawn over 0.7-60x (log-uniform), so three quarters of the episodes start
+# heavy and a light airframe jumping to a heavy one at a 4-6 m/s step (the paper's case) is 9
+# of 512 episodes (`python -m evaluate.episode_ends`); and a third of the family helices
+# (descending by twice their vertical semi-axis from 4 m) go below the ground. Here the
+# initial inertia is 0.7-2x (heavy airframes come from the jumps: about a third of the
+# episodes at the velocity step) and the helices stay above 1 m (`family_min_altitude`).
+quad_env/RandomTrack-v0:scratch-tt100-catchup-light:
+  <<: *scratch_ctbr50_heavy4
+  env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+    max_position_error: 1.0
+    catch_up_error: 5.0
+    catch_up_time: 3.0
+    position_exp_scale: 0.5
+    reward_weights: {alive: 0.5, position: 0.0, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0}
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 8.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0, family_min_altitude: 1.0}
+    randomize: {motor_time_constant: [0.005, 0.04], velocity_offset: 0.5, inertia: [0.7, 2.0], event_probability: 0.7, event_jump_probability: 0.7, event_at_start: 0.7, event_inertia: [10.0, 60.0]}
+  eval_env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
+
 quad_env/RandomTrack-v0:scratch-tt200-heavy4:
   <<: *scratch_ctbr50_heavy4
   env_kwargs:
