@@ -488,3 +488,12 @@ def test_the_summary_says_which_model_of_each_trial_was_flown(best, says):
     md = format_summary_markdown("s", [{"key": "t0", "status": "done", "metrics": {}}], [],
                                   {"best": best})
     assert f"Each trial's {says} flown on" in md
+
+
+def test_the_summary_has_a_section_for_every_evaluated_cell_hyphenated_conditions_too():
+    """A condition such as ``wind-storm`` gets its section (session 13: it was left out)."""
+    from train.sweep.summary import _cases
+
+    row = {"config": "c", "eval_helix_wind-storm_mse_mean": 0.1, "eval_figure8_nominal_mse_mean": 0.2,
+           "eval_helix_wind-storm_crash_rate_mean": 0.0}
+    assert _cases([row]) == [("helix", "wind-storm"), ("figure8", "nominal")]

@@ -95,7 +95,8 @@ def _cases(summary: list[dict]) -> list[tuple[str, str]]:
     cases = []
     for row in summary:
         for k in row:
-            m = re.fullmatch(r"eval_([a-z0-9]+)_([a-z]+)_mse_mean", k)
+            # conditions may hold a hyphen (wind-storm); track names have none
+            m = re.fullmatch(r"eval_([a-z0-9]+)_([a-z0-9-]+)_mse_mean", k)
             if m and (m.group(1), m.group(2)) not in cases:
                 cases.append((m.group(1), m.group(2)))
     return cases
