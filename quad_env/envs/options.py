@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import inspect
+import math
 import textwrap
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Mapping, Sequence
@@ -118,6 +119,9 @@ class EnvOptions:
                               "`action_repeat` to keep the scenario's duration (`train.envs` "
                               "does).")
     position_exp_scale: float = _opt(0.5, "`s` of the bounded tracking term (m).")
+    tilt_cost_angle: float = _opt(math.radians(30.0), "the tilt (the body z axis's angle from "
+                                  "the vertical, rad) above which the `tilt` reward term "
+                                  "costs, in [0, pi); default 30 degrees.")
 
     @classmethod
     def from_kwargs(cls, kwargs: Mapping[str, Any], owner: str = "the environment") -> "EnvOptions":

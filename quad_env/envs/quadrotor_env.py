@@ -80,10 +80,11 @@ _DOC_COMMON = r"""
     ## Rewards
 
     Per step `r = alive - w_p |p - p_ref| - w_p2 |p - p_ref|^2 + w_pe exp(-|p - p_ref| / s)
-    - w_v |v - p_ref_dot| - w_a angle(R_d^T R) [attitude segments] - w_s |a - a_prev|^2`, and
-    `- termination` on the step that terminates. Weights `reward_weights` (defaults `alive=1,
-    position=1, position_squared=0, position_exp=0, velocity=0.1, attitude=0.5, smoothness=0.05,
-    termination=100`; the squared term, off by default, makes the return the negative tracking
+    - w_v |v - p_ref_dot| - w_a angle(R_d^T R) [attitude segments] - w_s |a - a_prev|^2
+    - w_t max(0, tilt - tilt_cost_angle)`, and `- termination` on the step that terminates
+    (`tilt = acos(R[2, 2])`, the body z axis's angle from the vertical). Weights
+    `reward_weights` (defaults `alive=1, position=1, position_squared=0, position_exp=0,
+    velocity=0.1, attitude=0.5, smoothness=0.05, tilt=0, termination=100`; the squared term, off by default, makes the return the negative tracking
     MSE up to constants; `position_exp` is a bounded tracking term in (0, w_pe], scale
     `s = position_exp_scale`); each signed term is in `info["reward_terms"]` (their sum is the
     reward). With `action_repeat` r > 1 every term is the mean over the r control periods flown

@@ -29,6 +29,7 @@ DEFAULT_REWARD_WEIGHTS = {
     "termination": 100.0,
     "position_squared": 0.0,
     "position_exp": 0.0,
+    "tilt": 0.0,
 }
 
 

@@ -259,6 +259,35 @@ def test_bounded_tracking_term():
     assert env.step(np.zeros(4, np.float32))[4]["reward_terms"]["position_exp"] == 0.0
 
 
+def _rotation_about_x(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+@pytest.mark.parametrize("tilt_deg, free_deg", [(0.0, 30.0), (20.0, 30.0), (45.0, 30.0),
+                                                (80.0, 30.0), (45.0, 10.0)])
+def test_tilt_term_costs_the_tilt_beyond_the_free_angle(tilt_deg, free_deg):
+    """``-w max(0, tilt - free)`` with the tilt the body z axis's angle from the vertical, on
+    the state the step ends in (one 5 ms period from a tilted rest barely moves it)."""
+    w = 1.5
+    env = gym.make("quad_env/Hover-v0", reward_weights={"tilt": w},
+                   tilt_cost_angle=math.radians(free_deg))
+    env.reset(seed=0, options={"initial_state": {
+        "rotation": _rotation_about_x(math.radians(tilt_deg))}})
+    _, r, _, _, info = env.step(np.zeros(4, np.float32))
+    tilt = math.acos(np.clip(info["state"]["rotation"][2, 2], -1.0, 1.0))
+    assert tilt == pytest.approx(math.radians(tilt_deg), abs=1e-3)
+    expected = -w * max(0.0, tilt - math.radians(free_deg))
+    assert info["reward_terms"]["tilt"] == pytest.approx(expected, abs=1e-12)
+    assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+    if tilt_deg > free_deg:
+        assert expected < 0.0
+    # off by default (weight 0), at any tilt
+    env = gym.make("quad_env/Hover-v0")
+    env.reset(seed=0, options={"initial_state": {"rotation": _rotation_about_x(1.0)}})
+    assert env.step(np.zeros(4, np.float32))[4]["reward_terms"]["tilt"] == 0.0
+
+
 def _drawn_tracks(venv, episodes: int):
     """(code, coeffs) of the tracks the sub-envs fly over ``episodes`` resets."""
     out = []
@@ -401,6 +430,9 @@ def test_aggressiveness_also_scales_the_randomized_wind_and_aerodynamics():
     (dict(action_repeat=0), "action_repeat"),
     (dict(action_repeat=2.0), "action_repeat"),
     (dict(position_exp_scale=0.0), "position_exp_scale"),
+    (dict(tilt_cost_angle=-0.1), "tilt_cost_angle"),
+    (dict(tilt_cost_angle=math.pi), "tilt_cost_angle"),
+    (dict(tilt_cost_angle=float("nan")), "tilt_cost_angle"),
     (dict(track_options={"family_weights": (0, 0, 0)}), "family_weights"),
     (dict(track_options={"family_speed": (3, 1)}), "family_speed"),
 ])

@@ -171,6 +171,8 @@ def test_curriculum_schedule_and_application(tmp_path):
     (None, "quad_env/RandomTrack-v0:scratch-tt100-heavy"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-light"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-gentle"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
@@ -221,7 +223,8 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         assert hp["eval_tracks"][0] == "validation"
         # the heavy4 entries end at 4 m; session 12's scratch-tt100-heavy at the heavy entry's
         # 1 m, session 13's catch-up entry too but at 5 m for 3 s after the track's start
-        one_metre = entry.endswith(("-heavy", "-catchup", "-catchup-light"))
+        one_metre = entry.endswith(("-heavy", "-catchup", "-catchup-light", "-tilt",
+                                    "-tilt-gentle"))
         assert hp["env_kwargs"]["max_position_error"] == (1.0 if one_metre else 4.0)
         assert hp["env_kwargs"]["reward_weights"]["position"] == (0.0 if one_metre else 0.1)
         assert (hp["env_kwargs"].get("catch_up_error"), hp["env_kwargs"].get("catch_up_time")) == (
@@ -229,6 +232,10 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     if entry.endswith("-catchup-light"):  # light at t = 0, helices above 1 m
         assert hp["env_kwargs"]["randomize"]["inertia"] == [0.7, 2.0]
         assert hp["env_kwargs"]["track_options"]["family_min_altitude"] == 1.0
+    if "-tilt" in entry:  # session 14: tilt beyond the default 30 degrees costs 1 per rad
+        assert hp["env_kwargs"]["reward_weights"]["tilt"] == 1.0
+        assert hp["env_kwargs"]["track_options"]["family_acceleration"] == (
+            4.0 if entry.endswith("-gentle") else 8.0)
     if "-catchup" in entry:  # the widened end is the training env's, not the policy's
         assert cfg.env_kwargs["catch_up_time"] == 3.0
         assert "catch_up_time" not in cfg.policy_env_kwargs()

@@ -515,3 +515,38 @@ quad_env/RandomTrack-v0:residual-wind-validated:
 quad_env/RandomTrack-v0:residual-wind-gated:
   <<: *residual_validated
   env_kwargs: *wind_validated_env
+
+# The catch-up entry with a tilt cost (session 14). learning13's models fly the nominal
+# figure-8 and its step but crash every figure8-uncertain flight into the ground 2.3-3.8 s after
+# the step: they tilt harder than the adaptive controller's 30-degree limit, and after the 51x
+# jump (roll acceleration about 9 rad/s^2 instead of 485) such a tilt cannot be taken back
+# before the vehicle has lost its 4 m of altitude. `tilt` costs 1 per rad beyond 30 degrees
+# (a 45-degree tilt: 0.26 per decision against up to 1.5 of alive and tracking).
+quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt:
+  <<: *scratch_ctbr50_heavy4
+  env_kwargs: &catchup_tilt_env
+    <<: *heavy_env
+    action_type: thrust_torque
+    action_repeat: 2
+    catch_up_error: 5.0
+    catch_up_time: 3.0
+    reward_weights: {alive: 0.5, position: 0.0, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0, tilt: 1.0}
+  eval_env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
+
+# ... and training steps the reference controller can fly: the family tracks' acceleration
+# capped at 4 m/s^2 (the paper's figure-8 asks for up to 3.98; the heavy entries' 8 m/s^2
+# asks for tilts near 40 degrees).
+quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-gentle:
+  <<: *scratch_ctbr50_heavy4
+  env_kwargs:
+    <<: *catchup_tilt_env
+    track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 4.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
+  eval_env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
