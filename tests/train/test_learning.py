@@ -173,6 +173,8 @@ def test_curriculum_schedule_and_application(tmp_path):
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-light"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-gentle"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-end2"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-end2"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
@@ -223,10 +225,14 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         assert hp["eval_tracks"][0] == "validation"
         # the heavy4 entries end at 4 m; session 12's scratch-tt100-heavy at the heavy entry's
         # 1 m, session 13's catch-up entry too but at 5 m for 3 s after the track's start
+        # (session 14's -end2 entries: 2 m outside the window)
         one_metre = entry.endswith(("-heavy", "-catchup", "-catchup-light", "-tilt",
                                     "-tilt-gentle"))
-        assert hp["env_kwargs"]["max_position_error"] == (1.0 if one_metre else 4.0)
-        assert hp["env_kwargs"]["reward_weights"]["position"] == (0.0 if one_metre else 0.1)
+        two_metre = entry.endswith("-end2")
+        assert hp["env_kwargs"]["max_position_error"] == (
+            1.0 if one_metre else 2.0 if two_metre else 4.0)
+        assert hp["env_kwargs"]["reward_weights"]["position"] == (
+            0.0 if one_metre or two_metre else 0.1)
         assert (hp["env_kwargs"].get("catch_up_error"), hp["env_kwargs"].get("catch_up_time")) == (
             (5.0, 3.0) if "-catchup" in entry else (None, None))
     if entry.endswith("-catchup-light"):  # light at t = 0, helices above 1 m
@@ -236,6 +242,8 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         assert hp["env_kwargs"]["reward_weights"]["tilt"] == 1.0
         assert hp["env_kwargs"]["track_options"]["family_acceleration"] == (
             4.0 if entry.endswith("-gentle") else 8.0)
+    elif "-catchup" in entry:
+        assert "tilt" not in hp["env_kwargs"]["reward_weights"]
     if "-catchup" in entry:  # the widened end is the training env's, not the policy's
         assert cfg.env_kwargs["catch_up_time"] == 3.0
         assert "catch_up_time" not in cfg.policy_env_kwargs()

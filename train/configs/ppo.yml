@@ -550,3 +550,34 @@ quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-gentle:
     action_repeat: 2
     obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
   curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
+
+# ... with the end at 2 m outside the catch-up window (session 14). With the 1 m end the
+# adaptive controller's own figure8-uncertain flight would end at 13.0 s, the window's close
+# (its error is 1.42 m then and peaks at 1.63-1.70 m later), so the training episodes reward a
+# catch-up harder than the one the reference controller flies; at 2 m it flies all 50 s.
+quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-end2:
+  <<: *scratch_ctbr50_heavy4
+  env_kwargs:
+    <<: *catchup_tilt_env
+    max_position_error: 2.0
+  eval_env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
+
+# ... the same without the tilt cost.
+quad_env/RandomTrack-v0:scratch-tt100-catchup-end2:
+  <<: *scratch_ctbr50_heavy4
+  env_kwargs:
+    <<: *heavy_env
+    action_type: thrust_torque
+    action_repeat: 2
+    catch_up_error: 5.0
+    catch_up_time: 3.0
+    max_position_error: 2.0
+  eval_env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
+  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
