@@ -421,7 +421,7 @@ ENV_CONFIG = Record("env_config", [
     Field("imu", IMU_NPARAM),
     Field("est", 1, '1: complementary filter, 2: pose-corrected filter'),
     Field("cf", CF_NPARAM),
-    Field("w", N_TERMS, 'reward weights (alive, position, velocity, attitude, smoothness, crash, |e|^2)'),
+    Field("w", N_TERMS, 'reward weights, in REWARD_TERMS order'),
     Field("max_perr", 1),
     Field("max_verr", 1),
     Field("max_rate", 1),
@@ -485,7 +485,7 @@ ENV_CONFIG = Record("env_config", [
     Field("catch_up", 2, "the position end after the reference's start (m) and for how long "
           "(s); 0 s: off"),
     Field("t_fminalt", 1, "family helices stay at least this high (m); NaN: no cap"),
-    Field("tilt_free", 1, "tilt (rad) above which the tilt reward term costs"),
+    Field("tilt_cost_angle", 1, "tilt (rad) above which the tilt reward term costs"),
 ])
 (CFG_DT, CFG_SUBSTEPS, CFG_ACTION, CFG_MAXSTEPS, CFG_AUTORESET, CFG_MAX_THRUST, CFG_MAX_TORQUE,
  CFG_NMIN, CFG_NMAX, CFG_JNOM, CFG_CTBR_RATE, CFG_CTBR_GAIN, CFG_PRM, CFG_SPIN, CFG_IMU_ON,
@@ -498,7 +498,7 @@ ENV_CONFIG = Record("env_config", [
  CFG_T_IMIN, CFG_CODE, CFG_COEF, CFG_NEV, CFG_EV, CFG_PV_K, CFG_PV_DT, CFG_HIST, CFG_PRIV,
  CFG_REPEAT, CFG_EXP_SCALE, CFG_T_FAM, CFG_T_FSPEED, CFG_T_FACC, CFG_T_FSTART, CFG_T_FSCALE,
  CFG_R_AERO, CFG_R_EV_START, CFG_R_EV_J, CFG_CTBR_TRUE_J, CFG_CATCH_UP,
- CFG_T_FMINALT, CFG_TILT_FREE) = ENV_CONFIG.offsets()
+ CFG_T_FMINALT, CFG_TILT_COST_ANGLE) = ENV_CONFIG.offsets()
 
 # codes of the env kernel
 OP_STEP, OP_RESET, OP_OBSERVE, OP_REMEASURE = 0, 1, 2, 3  # what the env kernel does to a vehicle

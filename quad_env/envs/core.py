@@ -271,7 +271,7 @@ class EnvConfig:
         g[rec.CFG_PRIV] = 1.0 if o.privileged else 0.0
         g[rec.CFG_REPEAT] = self.action_repeat
         g[rec.CFG_EXP_SCALE] = self.position_exp_scale
-        g[rec.CFG_TILT_FREE] = self.tilt_cost_angle
+        g[rec.CFG_TILT_COST_ANGLE] = self.tilt_cost_angle
         p = self.nominal_params
         g[rec.CFG_DT] = self.ctrl_dt
         g[rec.CFG_SUBSTEPS] = self.substeps

@@ -14,7 +14,7 @@ from quad_env.trajectories import eval_traj_into, start_time_of
 from quad_env.records import (  # the packed layouts (declared once)
     CFG_CATCH_UP, CFG_CF, CFG_DT, CFG_EST, CFG_EXP_SCALE, CFG_GROUND_ON, CFG_GROUND_Z, CFG_HIGH,
     CFG_HIST, CFG_IMU_ON, CFG_LOW, CFG_MAXSTEPS, CFG_MAX_PERR, CFG_MAX_RATE, CFG_MAX_VERR,
-    CFG_PRIV, CFG_PRM, CFG_PV_DT, CFG_PV_K, CFG_TILT_FREE, CFG_W, CFG_WIND_ON, CF_NPARAM, C_EPISODE, C_KEY, C_STEP, EVD, EV_TIME, GD,
+    CFG_PRIV, CFG_PRM, CFG_PV_DT, CFG_PV_K, CFG_TILT_COST_ANGLE, CFG_W, CFG_WIND_ON, CF_NPARAM, C_EPISODE, C_KEY, C_STEP, EVD, EV_TIME, GD,
     IMU_NPARAM, IMU_NSTATE, N_TERMS, OBS_DIM, O_ACC, O_MODE, O_PERR, O_PREV, O_RATES, O_RD, O_ROT,
     O_VERR, PRIVILEGED_TIME_CAP, PRV_INERTIA, PRV_MASS, PRV_MOTOR_LAG, PRV_TIME_TO_EVENT, PRV_WIND,
     P_AERO, P_J, P_MASS, P_TAU, REF_O_ACC, REF_O_MODE, REF_O_POS, REF_O_RD, REF_O_VEL, STATE_DIM,
@@ -184,7 +184,7 @@ def _reward_terms(y, x, cfg, ref, kind, finite, code, da2, ep0, ep1, ep2, ev0, e
         # tilt beyond the free angle: the body z axis's angle from the vertical, acos(R[2, 2])
         if cfg[CFG_W + T_TILT] != 0.0:
             tilt = math.acos(min(1.0, max(-1.0, x[X_ROT + 8])))
-            y[Y_TERMS + T_TILT] = -cfg[CFG_W + T_TILT] * max(0.0, tilt - cfg[CFG_TILT_FREE])
+            y[Y_TERMS + T_TILT] = -cfg[CFG_W + T_TILT] * max(0.0, tilt - cfg[CFG_TILT_COST_ANGLE])
     if code != TERM_NONE:
         y[Y_TERMS + T_TERMINATION] = -cfg[CFG_W + T_TERMINATION]
     r = 0.0

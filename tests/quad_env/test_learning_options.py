@@ -191,7 +191,9 @@ def test_vector_env_matches_single_env_with_options():
 def test_action_repeat_equals_holding_the_action(action_type):
     """One env step with action_repeat 4 is four 200 Hz steps with the same action (the ctbr
     rate loop runs every period); its reward terms are their means."""
-    kw = dict(scenario="helix-mJ", action_type=action_type, imu=True)
+    # every term on (tilt from 0 rad: non-zero whenever the vehicle is not level)
+    kw = dict(scenario="helix-mJ", action_type=action_type, imu=True, tilt_cost_angle=0.0,
+              reward_weights={"tilt": 1.0, "position_exp": 1.0, "position_squared": 1.0})
     held = gym.make("quad_env/Helix-v0", action_repeat=4, **kw)
     fast = gym.make("quad_env/Helix-v0", **kw)
     held.reset(seed=1)
@@ -217,6 +219,7 @@ def test_action_repeat_equals_holding_the_action(action_type):
                 assert got == pytest.approx(np.mean(fast_terms), rel=1e-12, abs=1e-15)
         want = np.mean(rs) + (1 - 1 / 4) * terms[0]["smoothness"]
         assert hr == pytest.approx(want, rel=1e-12)
+    assert hinfo["reward_terms"]["tilt"] < 0.0 and hinfo["reward_terms"]["position_exp"] > 0.0
 
 
 def test_action_repeat_truncates_at_env_steps_and_stops_at_termination():
@@ -259,9 +262,13 @@ def test_bounded_tracking_term():
     assert env.step(np.zeros(4, np.float32))[4]["reward_terms"]["position_exp"] == 0.0
 
 
-def _rotation_about_x(angle: float) -> np.ndarray:
+def _tilted(angle: float, yaw: float = 0.7) -> np.ndarray:
+    """``Rz(yaw) Rx(angle)``: tilted by ``angle`` (R[2, 2] = cos angle) with a yaw, so that
+    no other diagonal entry equals R[2, 2]."""
     c, s = math.cos(angle), math.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 @pytest.mark.parametrize("tilt_deg, free_deg", [(0.0, 30.0), (20.0, 30.0), (45.0, 30.0),
@@ -273,7 +280,7 @@ def test_tilt_term_costs_the_tilt_beyond_the_free_angle(tilt_deg, free_deg):
     env = gym.make("quad_env/Hover-v0", reward_weights={"tilt": w},
                    tilt_cost_angle=math.radians(free_deg))
     env.reset(seed=0, options={"initial_state": {
-        "rotation": _rotation_about_x(math.radians(tilt_deg))}})
+        "rotation": _tilted(math.radians(tilt_deg))}})
     _, r, _, _, info = env.step(np.zeros(4, np.float32))
     tilt = math.acos(np.clip(info["state"]["rotation"][2, 2], -1.0, 1.0))
     assert tilt == pytest.approx(math.radians(tilt_deg), abs=1e-3)
@@ -284,7 +291,7 @@ def test_tilt_term_costs_the_tilt_beyond_the_free_angle(tilt_deg, free_deg):
         assert expected < 0.0
     # off by default (weight 0), at any tilt
     env = gym.make("quad_env/Hover-v0")
-    env.reset(seed=0, options={"initial_state": {"rotation": _rotation_about_x(1.0)}})
+    env.reset(seed=0, options={"initial_state": {"rotation": _tilted(1.0)}})
     assert env.step(np.zeros(4, np.float32))[4]["reward_terms"]["tilt"] == 0.0
 
 

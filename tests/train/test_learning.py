@@ -240,6 +240,7 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         assert hp["env_kwargs"]["track_options"]["family_min_altitude"] == 1.0
     if "-tilt" in entry:  # session 14: tilt beyond the default 30 degrees costs 1 per rad
         assert hp["env_kwargs"]["reward_weights"]["tilt"] == 1.0
+        assert "tilt_cost_angle" not in hp["env_kwargs"]  # the default 30 degrees
         assert hp["env_kwargs"]["track_options"]["family_acceleration"] == (
             4.0 if entry.endswith("-gentle") else 8.0)
     elif "-catchup" in entry:
