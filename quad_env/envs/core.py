@@ -239,9 +239,7 @@ class EnvConfig:
         # env steps of one scenario duration: each env step flies action_repeat control periods
         self.default_max_episode_steps = -(-self.default_max_episode_steps // self.action_repeat)
         self.position_exp_scale = _num("position_exp_scale", position_exp_scale, positive=True)
-        self.tilt_cost_angle = _num("tilt_cost_angle", o.tilt_cost_angle, lo=0.0)
-        if self.tilt_cost_angle >= math.pi:
-            raise ValueError(f"tilt_cost_angle must be in [0, pi) rad, got {o.tilt_cost_angle!r}")
+        self.tilt_cost_angle = _num("tilt_cost_angle", o.tilt_cost_angle, lo=0.0, hi=math.pi)
         self.obs_layout = self.obs_options.layout()
         self.obs_dim = rec.OBS_DIM + self.obs_options.extra_dim
         self.obs_low, self.obs_high = self._bounds()

@@ -121,7 +121,7 @@ class EnvOptions:
     position_exp_scale: float = _opt(0.5, "`s` of the bounded tracking term (m).")
     tilt_cost_angle: float = _opt(math.radians(30.0), "the tilt (the body z axis's angle from "
                                   "the vertical, rad) above which the `tilt` reward term "
-                                  "costs, in [0, pi); default 30 degrees.")
+                                  "costs, in [0, pi]; default 30 degrees.")
 
     @classmethod
     def from_kwargs(cls, kwargs: Mapping[str, Any], owner: str = "the environment") -> "EnvOptions":
