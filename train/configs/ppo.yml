@@ -279,9 +279,9 @@ quad_env/RandomTrack-v0:scratch-tt100-heavy:
 # light-to-heavy jump at it, 1.5 s) and 88 % above 6 m/s (0.52 s): the catch-up is cut short
 # before it can be learned. Here the end is 5 m for the first 3 s after the track's start
 # (`catch_up_error`, `catch_up_time`), then 1 m again.
-quad_env/RandomTrack-v0:scratch-tt100-catchup:
+quad_env/RandomTrack-v0:scratch-tt100-catchup: &scratch_tt100_catchup
   <<: *scratch_ctbr50_heavy4
-  env_kwargs:
+  env_kwargs: &catchup_env
     <<: *heavy_env
     action_type: thrust_torque
     action_repeat: 2
@@ -521,63 +521,36 @@ quad_env/RandomTrack-v0:residual-wind-gated:
 # the step: they tilt harder than the adaptive controller's 30-degree limit, and after the 51x
 # jump (roll acceleration about 9 rad/s^2 instead of 485) such a tilt cannot be taken back
 # before the vehicle has lost its 4 m of altitude. `tilt` costs 1 per rad beyond 30 degrees
-# (a 45-degree tilt: 0.26 per decision against up to 1.5 of alive and tracking).
+# (a 45-degree tilt: 0.26 per decision against up to 1.5 of alive and tracking). The session-14
+# entries take the catch-up entry's evaluation keywords and curriculum as they are.
 quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt:
-  <<: *scratch_ctbr50_heavy4
+  <<: *scratch_tt100_catchup
   env_kwargs: &catchup_tilt_env
-    <<: *heavy_env
-    action_type: thrust_torque
-    action_repeat: 2
-    catch_up_error: 5.0
-    catch_up_time: 3.0
+    <<: *catchup_env
     reward_weights: {alive: 0.5, position: 0.0, position_exp: 1.0, velocity: 0.05, smoothness: 0.05, termination: 50.0, tilt: 1.0}
-  eval_env_kwargs:
-    action_type: thrust_torque
-    action_repeat: 2
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
-  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
 
 # ... and training steps the reference controller can fly: the family tracks' acceleration
 # capped at 4 m/s^2 (the paper's figure-8 asks for up to 3.98; the heavy entries' 8 m/s^2
 # asks for tilts near 40 degrees).
 quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-gentle:
-  <<: *scratch_ctbr50_heavy4
+  <<: *scratch_tt100_catchup
   env_kwargs:
     <<: *catchup_tilt_env
     track_options: {family_weights: [1.0, 1.0, 2.0], family_speed: [1.0, 8.0], family_acceleration: 4.0, family_start_time: [0.5, 3.0], family_size: [1.0, 10.0], v_max: 4.0, a_max: 6.0}
-  eval_env_kwargs:
-    action_type: thrust_torque
-    action_repeat: 2
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
-  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
 
 # ... with the end at 2 m outside the catch-up window (session 14). With the 1 m end the
 # adaptive controller's own figure8-uncertain flight would end at 13.0 s, the window's close
 # (its error is 1.42 m then and peaks at 1.63-1.70 m later), so the training episodes reward a
 # catch-up harder than the one the reference controller flies; at 2 m it flies all 50 s.
 quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-end2:
-  <<: *scratch_ctbr50_heavy4
+  <<: *scratch_tt100_catchup
   env_kwargs:
     <<: *catchup_tilt_env
     max_position_error: 2.0
-  eval_env_kwargs:
-    action_type: thrust_torque
-    action_repeat: 2
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
-  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
 
 # ... the same without the tilt cost.
 quad_env/RandomTrack-v0:scratch-tt100-catchup-end2:
-  <<: *scratch_ctbr50_heavy4
+  <<: *scratch_tt100_catchup
   env_kwargs:
-    <<: *heavy_env
-    action_type: thrust_torque
-    action_repeat: 2
-    catch_up_error: 5.0
-    catch_up_time: 3.0
+    <<: *catchup_env
     max_position_error: 2.0
-  eval_env_kwargs:
-    action_type: thrust_torque
-    action_repeat: 2
-    obs_options: {preview_steps: 5, preview_dt: 0.1, action_history: 4, privileged: true}
-  curriculum: {steps: !!float 1e7, aggressiveness: [0.3, 1.0], reward_weights: {smoothness: [0.05, 0.5]}}
