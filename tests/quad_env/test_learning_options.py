@@ -13,7 +13,7 @@ import pytest
 
 import quad_env  # noqa: F401 (registers the ids)
 from quad_env.trajectories import CODE_FIGURE8, CODE_HELIX, CODE_RANDOM_SMOOTH
-from quad_env import QuadrotorParams, trajectories
+from quad_env import QuadrotorParams, so3, trajectories
 from quad_env.envs import task as T
 from quad_env import records as rec
 from quad_env.envs.core import ObsOptions
@@ -265,10 +265,7 @@ def test_bounded_tracking_term():
 def _tilted(angle: float, yaw: float = 0.7) -> np.ndarray:
     """``Rz(yaw) Rx(angle)``: tilted by ``angle`` (R[2, 2] = cos angle) with a yaw, so that
     no other diagonal entry equals R[2, 2]."""
-    c, s = math.cos(angle), math.sin(angle)
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    return rz @ np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    return so3.euler321_to_rotation(np.array([angle, 0.0, yaw]))
 
 
 @pytest.mark.parametrize("tilt_deg, free_deg", [(0.0, 30.0), (20.0, 30.0), (45.0, 30.0),
