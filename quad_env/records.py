@@ -486,6 +486,8 @@ ENV_CONFIG = Record("env_config", [
           "(s); 0 s: off"),
     Field("t_fminalt", 1, "family helices stay at least this high (m); NaN: no cap"),
     Field("tilt_cost_angle", 1, "tilt (rad) above which the tilt reward term costs"),
+    Field("tilt_stopping", 1, "1: the tilt term counts the tilt at which the roll and pitch "
+          "rates can be stopped"),
 ])
 (CFG_DT, CFG_SUBSTEPS, CFG_ACTION, CFG_MAXSTEPS, CFG_AUTORESET, CFG_MAX_THRUST, CFG_MAX_TORQUE,
  CFG_NMIN, CFG_NMAX, CFG_JNOM, CFG_CTBR_RATE, CFG_CTBR_GAIN, CFG_PRM, CFG_SPIN, CFG_IMU_ON,
@@ -498,7 +500,7 @@ ENV_CONFIG = Record("env_config", [
  CFG_T_IMIN, CFG_CODE, CFG_COEF, CFG_NEV, CFG_EV, CFG_PV_K, CFG_PV_DT, CFG_HIST, CFG_PRIV,
  CFG_REPEAT, CFG_EXP_SCALE, CFG_T_FAM, CFG_T_FSPEED, CFG_T_FACC, CFG_T_FSTART, CFG_T_FSCALE,
  CFG_R_AERO, CFG_R_EV_START, CFG_R_EV_J, CFG_CTBR_TRUE_J, CFG_CATCH_UP,
- CFG_T_FMINALT, CFG_TILT_COST_ANGLE) = ENV_CONFIG.offsets()
+ CFG_T_FMINALT, CFG_TILT_COST_ANGLE, CFG_TILT_STOPPING) = ENV_CONFIG.offsets()
 
 # codes of the env kernel
 OP_STEP, OP_RESET, OP_OBSERVE, OP_REMEASURE = 0, 1, 2, 3  # what the env kernel does to a vehicle

@@ -7,6 +7,7 @@ project.
 ``vector``   ``array`` of shape ``(n,)``
 ``interval`` a finite ``(low, high)`` pair with ``low <= high`` and a lower bound
 ``shaped``   a float64 C-contiguous array of a given shape (kernel input; values not checked)
+``flag``     a bool (``numpy.bool_`` too), as 1.0 or 0.0 for a kernel's float record
 ``count``    an integer ``>= lo`` (``num_vehicles`` and the like)
 ``counters`` non-negative integers as a uint64 ``(n,)`` array (a scalar is broadcast)
 ``mask``     a bool ``(n,)`` array (all True for None)
@@ -20,7 +21,7 @@ import math
 
 import numpy as np
 
-__all__ = ["number", "array", "vector", "interval", "shaped", "count", "counters", "mask", "batch", "spd"]
+__all__ = ["number", "flag", "array", "vector", "interval", "shaped", "count", "counters", "mask", "batch", "spd"]
 
 _NUMBER_TYPES = (int, float, np.integer, np.floating)
 
@@ -44,6 +45,14 @@ def number(name: str, value, *, lo: float | None = None, hi: float | None = None
     if hi is not None and v > hi:
         raise ValueError(f"{name} must be <= {hi:g}, got {value!r}")
     return v
+
+
+def flag(name: str, value) -> float:
+    """``value``, a bool, as 1.0 or 0.0 (the float records of the kernels); ``ValueError``
+    naming ``name`` for anything else (0 and 1 too: a number is not an on/off switch)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be a bool, got {value!r}")
+    return 1.0 if value else 0.0
 
 
 def array(name: str, value, shape: tuple, *, broadcast: bool = False, positive: bool = False,

@@ -29,8 +29,7 @@ from quad_env.params import airframe as airframe_by_name
 from quad_env.scenarios import Scenario
 from quad_env.sensors import CF_NPARAM, ImuConfig
 from quad_env.threads import PARALLEL_MIN_VEHICLES, run_parallel
-from quad_env.validate import count as _count
-from quad_env.validate import number as _num
+from quad_env.validate import count as _count, flag as _flag, number as _num
 from quad_env.envs.settings import (DEFAULT_REWARD_WEIGHTS, INITIAL_STATE_BOUNDS,  # noqa: F401
                                     POSE_FILTER_GAIN, SEED_LIMIT, ObsOptions, Randomization,
                                     TrackOptions, check_seed)
@@ -240,6 +239,7 @@ class EnvConfig:
         self.default_max_episode_steps = -(-self.default_max_episode_steps // self.action_repeat)
         self.position_exp_scale = _num("position_exp_scale", position_exp_scale, positive=True)
         self.tilt_cost_angle = _num("tilt_cost_angle", o.tilt_cost_angle, lo=0.0, hi=math.pi)
+        self.tilt_cost_stopping = _flag("tilt_cost_stopping", o.tilt_cost_stopping)
         self.obs_layout = self.obs_options.layout()
         self.obs_dim = rec.OBS_DIM + self.obs_options.extra_dim
         self.obs_low, self.obs_high = self._bounds()
@@ -269,7 +269,7 @@ class EnvConfig:
         g[rec.CFG_PRIV] = 1.0 if o.privileged else 0.0
         g[rec.CFG_REPEAT] = self.action_repeat
         g[rec.CFG_EXP_SCALE] = self.position_exp_scale
-        g[rec.CFG_TILT_COST_ANGLE] = self.tilt_cost_angle
+        g[rec.CFG_TILT_COST_ANGLE], g[rec.CFG_TILT_STOPPING] = self.tilt_cost_angle, self.tilt_cost_stopping
         p = self.nominal_params
         g[rec.CFG_DT] = self.ctrl_dt
         g[rec.CFG_SUBSTEPS] = self.substeps

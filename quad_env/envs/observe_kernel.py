@@ -14,10 +14,10 @@ from quad_env.trajectories import eval_traj_into, start_time_of
 from quad_env.records import (  # the packed layouts (declared once)
     CFG_CATCH_UP, CFG_CF, CFG_DT, CFG_EST, CFG_EXP_SCALE, CFG_GROUND_ON, CFG_GROUND_Z, CFG_HIGH,
     CFG_HIST, CFG_IMU_ON, CFG_LOW, CFG_MAXSTEPS, CFG_MAX_PERR, CFG_MAX_RATE, CFG_MAX_VERR,
-    CFG_PRIV, CFG_PRM, CFG_PV_DT, CFG_PV_K, CFG_TILT_COST_ANGLE, CFG_W, CFG_WIND_ON, CF_NPARAM, C_EPISODE, C_KEY, C_STEP, EVD, EV_TIME, GD,
+    CFG_PRIV, CFG_PRM, CFG_PV_DT, CFG_PV_K, CFG_TILT_COST_ANGLE, CFG_TILT_STOPPING, CFG_W, CFG_WIND_ON, CF_NPARAM, C_EPISODE, C_KEY, C_STEP, EVD, EV_TIME, GD,
     IMU_NPARAM, IMU_NSTATE, N_TERMS, OBS_DIM, O_ACC, O_MODE, O_PERR, O_PREV, O_RATES, O_RD, O_ROT,
     O_VERR, PRIVILEGED_TIME_CAP, PRV_INERTIA, PRV_MASS, PRV_MOTOR_LAG, PRV_TIME_TO_EVENT, PRV_WIND,
-    P_AERO, P_J, P_MASS, P_TAU, REF_O_ACC, REF_O_MODE, REF_O_POS, REF_O_RD, REF_O_VEL, STATE_DIM,
+    P_A, P_AERO, P_J, P_KF, P_MASS, P_NMAX, P_NMIN, P_TAU, REF_O_ACC, REF_O_MODE, REF_O_POS, REF_O_RD, REF_O_VEL, STATE_DIM,
     TERM_BODY_RATE, TERM_CRASH, TERM_INVALID, TERM_NONE, TERM_NON_FINITE, TERM_OUT_OF_BOUNDS,
     TRAJ_OUT, TRAJ_PARAMS, T_ALIVE, T_ATTITUDE, T_POSITION, T_POSITION_EXP, T_POSITION_SQUARED,
     T_SMOOTHNESS, T_TERMINATION, T_TILT, T_VELOCITY, WK_M3, WK_PV, WK_RAW, WK_REF, XD, X_ACC, X_AERO,
@@ -161,6 +161,38 @@ def _attitude_angle(ref, x):
 
 
 @nb.njit(inline="always", **_JIT)
+def _stopping_angle(x, tilt):
+    """How much further the vehicle tilts (rad) before the rotors' full differential torque
+    stops the tilt's growth: ``w_t^2 / (2 alpha)``, with ``w_t`` the body rate about the
+    horizontal body axis ``u`` about which the tilt grows (``d tilt/dt = w . u``, from
+    ``d R_33/dt = R_31 w_y - R_32 w_x``) and ``alpha`` the largest angular acceleration about
+    ``u`` (per axis ``tau_max,k = (f_max - f_min) / 2 sum_i |A_k,i|``, true inertia, diagonal
+    part); 0 while the tilt shrinks or at zero tilt."""
+    s = math.sin(tilt)
+    if s < 1e-9:
+        return 0.0
+    ux = x[X_ROT + 7] / s
+    uy = -x[X_ROT + 6] / s
+    w_t = ux * x[X_RATE] + uy * x[X_RATE + 1]
+    if w_t <= 0.0:
+        return 0.0
+    p = X_PRM
+    half_range = 0.5 * x[p + P_KF] * (x[p + P_NMAX] ** 2 - x[p + P_NMIN] ** 2)
+    arm_x = 0.0
+    arm_y = 0.0
+    for i in range(4):
+        arm_x += abs(x[p + P_A + 4 + i])
+        arm_y += abs(x[p + P_A + 8 + i])
+    # the torque along u is limited per axis: alpha |u_k| J_kk <= tau_max,k
+    alpha = math.inf
+    if abs(ux) > 1e-12:
+        alpha = half_range * arm_x / (x[p + P_J] * abs(ux))
+    if abs(uy) > 1e-12:
+        alpha = min(alpha, half_range * arm_y / (x[p + P_J + 4] * abs(uy)))
+    return w_t * w_t / (2.0 * alpha)
+
+
+@nb.njit(inline="always", **_JIT)
 def _reward_terms(y, x, cfg, ref, kind, finite, code, da2, ep0, ep1, ep2, ev0, ev1, ev2):
     """The reward terms (``records.REWARD_TERMS``) into ``y``; returns their sum."""
     for k in range(N_TERMS):
@@ -184,6 +216,8 @@ def _reward_terms(y, x, cfg, ref, kind, finite, code, da2, ep0, ep1, ep2, ev0, e
         # tilt beyond the free angle: the body z axis's angle from the vertical, acos(R[2, 2])
         if cfg[CFG_W + T_TILT] != 0.0:
             tilt = math.acos(min(1.0, max(-1.0, x[X_ROT + 8])))
+            if cfg[CFG_TILT_STOPPING] > 0.0:
+                tilt += _stopping_angle(x, tilt)
             y[Y_TERMS + T_TILT] = -cfg[CFG_W + T_TILT] * max(0.0, tilt - cfg[CFG_TILT_COST_ANGLE])
     if code != TERM_NONE:
         y[Y_TERMS + T_TERMINATION] = -cfg[CFG_W + T_TERMINATION]

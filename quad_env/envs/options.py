@@ -122,6 +122,11 @@ class EnvOptions:
     tilt_cost_angle: float = _opt(math.radians(30.0), "the tilt (the body z axis's angle from "
                                   "the vertical, rad) above which the `tilt` reward term "
                                   "costs, in [0, pi]; default 30 degrees.")
+    tilt_cost_stopping: bool = _opt(False, "`True`: the `tilt` term counts, while the tilt "
+                                    "grows, the tilt at which the rotors' full differential "
+                                    "torque can stop the roll and pitch rate (the tilt plus "
+                                    "`J w_t^2 / (2 tau_max)`, with the true inertia: a heavy "
+                                    "airframe pays for its rate before it overshoots).")
 
     @classmethod
     def from_kwargs(cls, kwargs: Mapping[str, Any], owner: str = "the environment") -> "EnvOptions":

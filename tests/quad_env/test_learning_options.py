@@ -292,6 +292,72 @@ def test_tilt_term_costs_the_tilt_beyond_the_free_angle(tilt_deg, free_deg):
     assert env.step(np.zeros(4, np.float32))[4]["reward_terms"]["tilt"] == 0.0
 
 
+def _stopping_tilt(rotation: np.ndarray, rates: np.ndarray, params: QuadrotorParams) -> float:
+    """The tilt plus the angle it grows by before the rotors' full differential torque
+    (``params.max_torque``) stops it, written from the geometry: the tilt grows about the
+    horizontal axis ``u = e3 x e3_body / |.|`` (rotating ``e3_body`` about it moves it away from
+    ``e3``), expressed in the body, at ``w . u``."""
+    tilt = math.acos(np.clip(rotation[2, 2], -1.0, 1.0))
+    axis_inertial = np.cross([0.0, 0.0, 1.0], rotation[:, 2])
+    u = rotation.T @ (axis_inertial / np.linalg.norm(axis_inertial))
+    w_t = float(rates @ u)
+    if w_t <= 0.0:
+        return tilt
+    J = np.diag(params.inertia)
+    alpha = min(params.max_torque[k] / (J[k] * abs(u[k])) for k in (0, 1) if abs(u[k]) > 1e-12)
+    return tilt + w_t ** 2 / (2.0 * alpha)
+
+
+def _tilt_terms(rates, inertia_scale: float, w: float = 2.0, free: float = math.radians(10.0)):
+    """The ``tilt`` term after one step from a 20-degree roll at ``rates`` (rad/s, body), with
+    and without ``tilt_cost_stopping``, and the state and airframe it was taken at."""
+    base = QuadrotorParams.mambo()
+    params = base.replace(inertia=base.inertia * inertia_scale)
+    start = {"rotation": _tilted(math.radians(20.0)), "body_rates": np.array(rates)}
+    terms = []
+    for stopping in (True, False):
+        env = gym.make("quad_env/Hover-v0", params=params, reward_weights={"tilt": w},
+                       tilt_cost_angle=free, tilt_cost_stopping=stopping)
+        env.reset(seed=0, options={"initial_state": start})
+        info = env.step(np.zeros(4, np.float32))[4]
+        terms.append(info["reward_terms"]["tilt"])
+    return terms, info["state"], params
+
+
+@pytest.mark.parametrize("rates, inertia_scale", [
+    ((2.0, 1.0, 0.3), 1.0),     # the tilt grows (about body x at 20 deg roll): it counts
+    ((-2.0, 1.0, 0.3), 1.0),    # the tilt shrinks: the plain tilt
+    ((2.0, 1.0, 0.3), 51.0),    # the paper's 51x inertia
+    ((0.5, -3.0, 0.0), 51.0),   # mostly a pitch rate, across the axis the tilt grows about
+])
+def test_stopping_tilt_counts_the_tilt_the_rates_will_reach(rates, inertia_scale):
+    """With ``tilt_cost_stopping`` the ``tilt`` term costs ``max(0, tilt + w_t^2 / (2 alpha) -
+    free)``, ``alpha`` the largest angular acceleration about the axis the tilt grows about
+    (true inertia), checked against the same quantity built from the rotation's geometry."""
+    w, free = 2.0, math.radians(10.0)
+    (with_stop, plain), state, params = _tilt_terms(rates, inertia_scale, w, free)
+    R = state["rotation"]
+    expected = -w * max(0.0, _stopping_tilt(R, state["body_rates"], params) - free)
+    assert with_stop == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert plain == pytest.approx(-w * max(0.0, math.acos(R[2, 2]) - free), rel=1e-9)
+    if rates[0] > 0.0:
+        assert with_stop < plain
+    else:
+        assert with_stop == plain
+
+
+def test_stopping_angle_scales_with_the_inertia():
+    """The same start with 51x the inertia: 51x the stopping angle (to the 5 ms step's change
+    of the rate), the cause the option exists for: at 2 rad/s the nominal Mambo stops within
+    0.01 rad, the paper's heavy airframe (9.5 rad/s^2) needs 0.21 rad."""
+    stops = []
+    for scale in (1.0, 51.0):
+        (with_stop, plain), _, _ = _tilt_terms((2.0, 0.0, 0.0), scale, w=1.0)
+        stops.append(plain - with_stop)
+    assert 0.0 < stops[0] < 0.01 and stops[1] > 0.2
+    assert stops[1] / stops[0] == pytest.approx(51.0, rel=0.02)
+
+
 def _drawn_tracks(venv, episodes: int):
     """(code, coeffs) of the tracks the sub-envs fly over ``episodes`` resets."""
     out = []
@@ -437,6 +503,8 @@ def test_aggressiveness_also_scales_the_randomized_wind_and_aerodynamics():
     (dict(tilt_cost_angle=-0.1), "tilt_cost_angle"),
     (dict(tilt_cost_angle=3.2), "tilt_cost_angle"),
     (dict(tilt_cost_angle=float("nan")), "tilt_cost_angle"),
+    (dict(tilt_cost_stopping=1), "tilt_cost_stopping"),
+    (dict(tilt_cost_stopping="yes"), "tilt_cost_stopping"),
     (dict(track_options={"family_weights": (0, 0, 0)}), "family_weights"),
     (dict(track_options={"family_speed": (3, 1)}), "family_speed"),
 ])

@@ -175,6 +175,7 @@ def test_curriculum_schedule_and_application(tmp_path):
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-gentle"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-end2"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-end2"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-stop"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)

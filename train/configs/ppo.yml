@@ -554,3 +554,14 @@ quad_env/RandomTrack-v0:scratch-tt100-catchup-end2:
   env_kwargs:
     <<: *catchup_env
     max_position_error: 2.0
+
+# Session 15: the tilt cost counts the tilt the vehicle will reach before its rotors can stop
+# the roll and pitch rate (`tilt_cost_stopping`: tilt + J w_t^2 / (2 tau_max) while the tilt
+# grows, true inertia). Session 14's shipped model builds up a 3 rad/s roll rate after the
+# figure8-uncertain jump, which the 51x airframe (9.5 rad/s^2) needs 0.47 rad to stop: the
+# plain tilt cost charges for that only once the overshoot has happened.
+quad_env/RandomTrack-v0:scratch-tt100-catchup-stop:
+  <<: *scratch_tt100_catchup
+  env_kwargs:
+    <<: *catchup_tilt_env
+    tilt_cost_stopping: true
