@@ -228,7 +228,7 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         # 1 m, session 13's catch-up entry too but at 5 m for 3 s after the track's start
         # (session 14's -end2 entries: 2 m outside the window)
         one_metre = entry.endswith(("-heavy", "-catchup", "-catchup-light", "-tilt",
-                                    "-tilt-gentle"))
+                                    "-tilt-gentle", "-stop"))
         two_metre = entry.endswith("-end2")
         assert hp["env_kwargs"]["max_position_error"] == (
             1.0 if one_metre else 2.0 if two_metre else 4.0)
@@ -239,7 +239,10 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     if entry.endswith("-catchup-light"):  # light at t = 0, helices above 1 m
         assert hp["env_kwargs"]["randomize"]["inertia"] == [0.7, 2.0]
         assert hp["env_kwargs"]["track_options"]["family_min_altitude"] == 1.0
-    if "-tilt" in entry:  # session 14: tilt beyond the default 30 degrees costs 1 per rad
+    tilt = "-tilt" in entry or entry.endswith("-stop")
+    # session 15: -stop counts the tilt the vehicle will reach before it can stop its rate
+    assert hp["env_kwargs"].get("tilt_cost_stopping", False) is entry.endswith("-stop")
+    if tilt:  # session 14: tilt beyond the default 30 degrees costs 1 per rad
         assert hp["env_kwargs"]["reward_weights"]["tilt"] == 1.0
         assert "tilt_cost_angle" not in hp["env_kwargs"]  # the default 30 degrees
         assert hp["env_kwargs"]["track_options"]["family_acceleration"] == (
