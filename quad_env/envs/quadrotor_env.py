@@ -82,7 +82,10 @@ _DOC_COMMON = r"""
     Per step `r = alive - w_p |p - p_ref| - w_p2 |p - p_ref|^2 + w_pe exp(-|p - p_ref| / s)
     - w_v |v - p_ref_dot| - w_a angle(R_d^T R) [attitude segments] - w_s |a - a_prev|^2
     - w_t max(0, tilt - tilt_cost_angle)`, and `- termination` on the step that terminates
-    (`tilt = acos(R[2, 2])`, the body z axis's angle from the vertical). Weights
+    (`tilt = acos(R[2, 2])`, the body z axis's angle from the vertical; with
+    `tilt_cost_stopping=True`, while the tilt grows, the tilt plus the angle it grows by before
+    the rotors' full differential torque stops it, `w_t^2 / (2 alpha)` with the true inertia).
+    Weights
     `reward_weights` (defaults `alive=1, position=1, position_squared=0, position_exp=0,
     velocity=0.1, attitude=0.5, smoothness=0.05, tilt=0, termination=100`; the squared term, off by default, makes the return the negative tracking
     MSE up to constants; `position_exp` is a bounded tracking term in (0, w_pe], scale
