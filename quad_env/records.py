@@ -470,6 +470,7 @@ ENV_CONFIG = Record("env_config", [
     Field("pv_k", 1, 'preview points K'),
     Field("pv_dt", 1, 'preview spacing (s)'),
     Field("hist", 1, 'action history length H (per-vehicle ring at X[:, XD:XD + 4 H])'),
+    Field("rate_hist", 1, 'rate history length H_w (ring at X[:, XD + 4 H:XD + 4 H + 3 H_w])'),
     Field("priv", 1, '1: privileged block on'),
     Field("repeat", 1, 'control periods per env step (action hold), >= 1'),
     Field("exp_scale", 1, 's of the bounded tracking term exp(-|e_p| / s) (m)'),
@@ -497,7 +498,8 @@ ENV_CONFIG = Record("env_config", [
  CFG_R_J, CFG_R_JSPREAD, CFG_R_KF, CFG_R_TAU, CFG_R_MIN_TW, CFG_R_EV_P, CFG_R_EV_T,
  CFG_R_EV_JUMP, CFG_R_EV_RAMP, CFG_R_INIT, CFG_TRACK, CFG_T_VMAX, CFG_T_AMAX, CFG_T_P0,
  CFG_T_YAW0, CFG_T_START, CFG_T_EXTENT, CFG_T_OMIN, CFG_T_OMAX, CFG_T_YAWMAX, CFG_T_YAWRATE,
- CFG_T_IMIN, CFG_CODE, CFG_COEF, CFG_NEV, CFG_EV, CFG_PV_K, CFG_PV_DT, CFG_HIST, CFG_PRIV,
+ CFG_T_IMIN, CFG_CODE, CFG_COEF, CFG_NEV, CFG_EV, CFG_PV_K, CFG_PV_DT, CFG_HIST, CFG_RATE_HIST,
+ CFG_PRIV,
  CFG_REPEAT, CFG_EXP_SCALE, CFG_T_FAM, CFG_T_FSPEED, CFG_T_FACC, CFG_T_FSTART, CFG_T_FSCALE,
  CFG_R_AERO, CFG_R_EV_START, CFG_R_EV_J, CFG_CTBR_TRUE_J, CFG_CATCH_UP,
  CFG_T_FMINALT, CFG_TILT_COST_ANGLE, CFG_TILT_STOPPING) = ENV_CONFIG.offsets()
@@ -530,16 +532,17 @@ WK = SCRATCH.size
 
 # the plant state's fields inside the vehicle row
 X_POS, X_VEL, X_ROT, X_RATE, X_ROTOR = (X_STATE + o for o in PLANT_STATE.offsets())
-XD = VEHICLE.size  # + 4 H floats of the action-history ring when it is on
+XD = VEHICLE.size  # + 4 H + 3 H_w floats of the action- and rate-history rings when on
 YD = INFO.size
 GD = ENV_CONFIG.size  # + the bounds of the optional observation entries (low, then high)
 
 
 def optional_blocks(preview_steps: int = 0, action_history: int = 0,
-                    privileged: bool = False) -> Record:
+                    privileged: bool = False, rate_history: int = 0) -> Record:
     """The optional observation entries that follow the base record, in order."""
     k = int(preview_steps)
     h = int(action_history)
+    hw = int(rate_history)
     fields: list[Field] = []
     if k > 0:
         fields.append(Field("preview_position", 3 * k,
@@ -548,19 +551,23 @@ def optional_blocks(preview_steps: int = 0, action_history: int = 0,
                             "p_ref'(t + i dt_preview) - v, body (m/s)", high=100.0))
     if h > 0:
         fields.append(Field("action_history", 4 * h, "past actions, most recent first", high=1.0))
+    if hw > 0:
+        fields.append(Field("rate_history", 3 * hw, "the body_rates entries of the past "
+                            "decisions, most recent first (rad/s)", high=("max_body_rate", 1.5)))
     if privileged:
         fields.extend(PRIVILEGED.fields)
     return Record("observation_options", fields)
 
 
 def obs_layout(preview_steps: int = 0, action_history: int = 0,
-               privileged: bool = False) -> dict[str, slice]:
+               privileged: bool = False, rate_history: int = 0) -> dict[str, slice]:
     """The observation layout (name -> slice) with the optional blocks: ``preview_position``
     and ``preview_velocity`` (3 per preview point, body frame), ``action_history`` (4 per past
-    action, most recent first), then the ``privileged`` block (one slice over all of it, and one
-    per field of ``PRIVILEGED``). With no option on it is ``OBS_LAYOUT``."""
+    action, most recent first), ``rate_history`` (3 per past decision, most recent first), then
+    the ``privileged`` block (one slice over all of it, and one per field of ``PRIVILEGED``).
+    With no option on it is ``OBS_LAYOUT``."""
     out = dict(OBS_LAYOUT)
-    extra = optional_blocks(preview_steps, action_history, privileged)
+    extra = optional_blocks(preview_steps, action_history, privileged, rate_history)
     out.update(extra.layout(OBS_DIM))
     if privileged:
         o = OBS_DIM + extra.offset(PRIVILEGED.names[0])
@@ -569,10 +576,11 @@ def obs_layout(preview_steps: int = 0, action_history: int = 0,
 
 
 def obs_bounds(config: Any, preview_steps: int = 0, action_history: int = 0,
-               privileged: bool = False) -> tuple[np.ndarray, np.ndarray]:
+               privileged: bool = False, rate_history: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of the whole observation, float32, the config's limits filled in."""
     lo, hi = OBSERVATION.bounds(config)
-    xlo, xhi = optional_blocks(preview_steps, action_history, privileged).bounds(config)
+    xlo, xhi = optional_blocks(preview_steps, action_history, privileged,
+                               rate_history).bounds(config)
     return (np.concatenate([lo, xlo]).astype(np.float32),
             np.concatenate([hi, xhi]).astype(np.float32))
 

@@ -253,7 +253,8 @@ class EnvConfig:
     # ------------------------------------------------------------------------------------------
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
         o = self.obs_options
-        return rec.obs_bounds(self, o.preview_steps, o.action_history, o.privileged)
+        return rec.obs_bounds(self, o.preview_steps, o.action_history, o.privileged,
+                              o.rate_history)
 
     def pack(self, autoreset: int, max_episode_steps: int | None) -> np.ndarray:
         """The float64 ``cfg`` vector of the kernels (``max_episode_steps`` in env steps), then
@@ -265,7 +266,7 @@ class EnvConfig:
         o = self.obs_options
         g[rec.CFG_PV_K] = o.preview_steps
         g[rec.CFG_PV_DT] = o.preview_dt
-        g[rec.CFG_HIST] = o.action_history
+        g[rec.CFG_HIST], g[rec.CFG_RATE_HIST] = o.action_history, o.rate_history
         g[rec.CFG_PRIV] = 1.0 if o.privileged else 0.0
         g[rec.CFG_REPEAT] = self.action_repeat
         g[rec.CFG_EXP_SCALE] = self.position_exp_scale
@@ -448,8 +449,8 @@ class BatchCore:
         self.autoreset = autoreset
         self.max_episode_steps = max_episode_steps
         self.cfg = config.pack(autoreset, max_episode_steps)
-        # the action history (ObsOptions.action_history) follows the fixed per-vehicle record
-        self.X = np.zeros((n, rec.XD + 4 * config.obs_options.action_history))
+        # the action and rate histories (ObsOptions) follow the fixed per-vehicle record
+        self.X = np.zeros((n, rec.XD + config.obs_options.history_dim))
         self.C = np.zeros((n, rec.CD), dtype=np.uint64)
         self.act = np.zeros((n, 4))
         self.U = np.zeros((n, rec.UD))

@@ -13,7 +13,7 @@ from quad_env.sensors import cf_update_into, imu_measure_into, pose_cf_update_in
 from quad_env.trajectories import eval_traj_into, start_time_of
 from quad_env.records import (  # the packed layouts (declared once)
     CFG_CATCH_UP, CFG_CF, CFG_DT, CFG_EST, CFG_EXP_SCALE, CFG_GROUND_ON, CFG_GROUND_Z, CFG_HIGH,
-    CFG_HIST, CFG_IMU_ON, CFG_LOW, CFG_MAXSTEPS, CFG_MAX_PERR, CFG_MAX_RATE, CFG_MAX_VERR,
+    CFG_HIST, CFG_RATE_HIST, CFG_IMU_ON, CFG_LOW, CFG_MAXSTEPS, CFG_MAX_PERR, CFG_MAX_RATE, CFG_MAX_VERR,
     CFG_PRIV, CFG_PRM, CFG_PV_DT, CFG_PV_K, CFG_TILT_COST_ANGLE, CFG_TILT_STOPPING, CFG_W, CFG_WIND_ON, CF_NPARAM, C_EPISODE, C_KEY, C_STEP, EVD, EV_TIME, GD,
     IMU_NPARAM, IMU_NSTATE, N_TERMS, OBS_DIM, O_ACC, O_MODE, O_PERR, O_PREV, O_RATES, O_RD, O_ROT,
     O_VERR, PRIVILEGED_TIME_CAP, PRV_INERTIA, PRV_MASS, PRV_MOTOR_LAG, PRV_TIME_TO_EVENT, PRV_WIND,
@@ -303,7 +303,7 @@ def _observe_extras(i, X, C, cfg, obs, wk):
     """The optional observation blocks (``obs_layout``) of vehicle i after entry ``OBS_DIM``:
     the reference preview ``R^T (p_ref(t + j dt) - p)``, ``R^T (v_ref(t + j dt) - v)`` for
     j = 1..K (``R`` the observed attitude, the estimate when an estimator is on), the action
-    history, the privileged block (true parameters in force)."""
+    and rate histories, the privileged block (true parameters in force)."""
     x = X[i]
     e = obs.shape[1] - OBS_DIM
     t = float(C[i, C_STEP]) * cfg[CFG_DT]
@@ -325,10 +325,10 @@ def _observe_extras(i, X, C, cfg, obs, wk):
                 _put(obs, i, o + 3 * K + 3 * j + c,
                      x[r + c] * dv0 + x[r + 3 + c] * dv1 + x[r + 6 + c] * dv2, cfg, e)
         o += 6 * K
-    H = int(cfg[CFG_HIST])
-    for k in range(4 * H):
+    n_hist = 4 * int(cfg[CFG_HIST]) + 3 * int(cfg[CFG_RATE_HIST])
+    for k in range(n_hist):  # the action- and rate-history rings, in observation order
         _put(obs, i, o + k, x[XD + k], cfg, e)
-    o += 4 * H
+    o += n_hist
     if cfg[CFG_PRIV] > 0.0:
         _put(obs, i, o + PRV_MASS, math.log(x[X_PRM + P_MASS] / cfg[CFG_PRM + P_MASS]), cfg, e)
         for k in range(3):

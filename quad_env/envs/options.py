@@ -111,7 +111,7 @@ class EnvOptions:
                      "that range (m/s) towards a uniform heading, with Dryden turbulence of "
                      "that `W20`. See `docs/AERODYNAMICS.md`.")
     obs_options: Mapping | ObsOptions | None = _opt(None, "dict of `ObsOptions` (`preview_steps`, `preview_dt`, "
-                            "`action_history`, `privileged`), see the observation space.")
+                            "`action_history`, `rate_history`, `privileged`), see the observation space.")
     action_repeat: int = _opt(1, "control periods per env step (the action is held; decisions "
                               "at `ctrl_freq / action_repeat` with the plant and, for "
                               "`\"ctbr\"`, the rate loop at `ctrl_freq`). `max_episode_steps` "

@@ -63,7 +63,9 @@ _DOC_COMMON = r"""
     `env.obs_layout`: `preview_position` and `preview_velocity` (K points each,
     `R^T (p_ref(t + j dt) - p)` and `R^T (v_ref(t + j dt) - v)`, j = 1..K, body frame, `R` the
     observed attitude; bounds +-100), `action_history` (H actions, most recent first: its first
-    4 entries equal `previous_action`), and the `privileged` block for critics only
+    4 entries equal `previous_action`), `rate_history` (H_w past `body_rates` entries, most
+    recent first, rad/s: with the action history the angular acceleration a torque gave, so the
+    inertia in force), and the `privileged` block for critics only
     (`privileged_mass` `log(m/m_nom)`, `privileged_inertia` `log(J_kk/J_nom_kk)`,
     `privileged_motor_lag` (s), `privileged_time_to_event` (s to the next parameter event, 30 if
     none), `privileged_wind` (3, the wind in force, NED m/s; zero without `wind=`)).

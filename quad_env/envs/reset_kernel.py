@@ -17,7 +17,7 @@ from quad_env.rng import STREAM_EVENTS, STREAM_INITIAL, STREAM_RANDOMIZE, STREAM
 from quad_env.so3 import exp_into
 from quad_env.trajectories import CODE_FIGURE8, CODE_HELIX, CODE_RANDOM_SMOOTH, eval_traj_into
 from quad_env.records import (  # the packed layouts (declared once)
-    B_J, B_KF, B_KTAU, B_MASS, B_TAU, CFG_CODE, CFG_COEF, CFG_EV, CFG_HIST, CFG_IMU, CFG_INIT_P,
+    B_J, B_KF, B_KTAU, B_MASS, B_TAU, CFG_CODE, CFG_COEF, CFG_EV, CFG_HIST, CFG_IMU, CFG_RATE_HIST, CFG_INIT_P,
     CFG_INIT_R, CFG_INIT_REF, CFG_INIT_V, CFG_INIT_W, CFG_NEV, CFG_PRM, CFG_RAND, CFG_R_EV_JUMP,
     CFG_R_EV_P, CFG_R_EV_RAMP, CFG_R_EV_J, CFG_R_EV_START, CFG_R_EV_T, CFG_R_INIT, CFG_R_J, CFG_R_JSPREAD, CFG_R_KF,
     CFG_R_AERO, CFG_R_MASS, CFG_R_MIN_TW, CFG_R_TAU, CFG_R_WIND, CFG_R_WIND_ALT, CFG_R_WIND_SPEED, CFG_SPIN,
@@ -386,7 +386,7 @@ def _rest_of_reset(x, cfg, wk):
         x[X_WRENCH + k] = 0.0
     for k in range(6):
         x[X_AERO + k] = 0.0
-    for k in range(4 * int(cfg[CFG_HIST])):
+    for k in range(4 * int(cfg[CFG_HIST]) + 3 * int(cfg[CFG_RATE_HIST])):
         x[XD + k] = 0.0
     x[X_SAT] = 0.0
     # the applied wrench of the rotor speeds and the specific force of this state (the plant's

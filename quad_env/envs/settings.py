@@ -295,6 +295,11 @@ class ObsOptions:
         preview_dt: spacing of the preview points (s), > 0.
         action_history: H past actions (most recent first, so its first 4 entries equal
             ``previous_action``), 4 H floats, zeros after a reset; 0: off.
+        rate_history: H_w past observed body rates: the ``body_rates`` entries of the H_w
+            decisions before this one, most recent first (rad/s), 3 H_w floats, zeros after a
+            reset; 0: off. With ``action_history`` a memoryless actor can see the angular
+            acceleration its torque gave, that is the inertia in force (DATT's adaptation from
+            a state-action history); the current rates alone do not tell it.
         privileged: the privileged block (true parameters in force: ``log(m / m_nom)``,
             ``log(J_kk / J_nom_kk)``, the motor time constant (s), the time to the next parameter
             event (s, at most 30), and the wind in force (NED, m/s; zero without
@@ -305,9 +310,10 @@ class ObsOptions:
     preview_dt: float = 0.1
     action_history: int = 0
     privileged: bool = False
+    rate_history: int = 0
 
     def __post_init__(self) -> None:
-        for name, hi in (("preview_steps", 64), ("action_history", 64)):
+        for name, hi in (("preview_steps", 64), ("action_history", 64), ("rate_history", 64)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v <= hi:
                 raise ValueError(f"{name} must be an integer in [0, {hi}], got {v!r}")
@@ -320,11 +326,17 @@ class ObsOptions:
     @property
     def extra_dim(self) -> int:
         """Floats after the 50 base entries."""
-        return rec.optional_blocks(self.preview_steps, self.action_history,
-                                   self.privileged).size
+        return rec.optional_blocks(self.preview_steps, self.action_history, self.privileged,
+                                   self.rate_history).size
+
+    @property
+    def history_dim(self) -> int:
+        """Floats of the per-vehicle history rings after the fixed vehicle record (``rec.XD``)."""
+        return 4 * self.action_history + 3 * self.rate_history
 
     def layout(self) -> dict[str, slice]:
-        return rec.obs_layout(self.preview_steps, self.action_history, self.privileged)
+        return rec.obs_layout(self.preview_steps, self.action_history, self.privileged,
+                              self.rate_history)
 
     @classmethod
     def from_any(cls, value) -> "ObsOptions":

@@ -53,7 +53,7 @@ from quad_env.envs.reset_kernel import (HAVE_RANDOM_TRACKS, _apply_events,  # no
                                         _reset_vehicle, _rest_of_reset)
 from quad_env.records import (  # the packed layouts and codes (the envs and tests read T.*)
     ACT_CTBR, ACT_MOTOR_SPEEDS, ACT_THRUST_TORQUE, AR_DISABLED, AR_NEXT, AR_SAME,  # noqa: F401
-    CFG_ACTION, CFG_AUTORESET, CFG_CTBR_GAIN, CFG_CTBR_RATE, CFG_CTBR_TRUE_J, CFG_DT, CFG_HIST, CFG_JNOM,
+    CFG_ACTION, CFG_AUTORESET, CFG_CTBR_GAIN, CFG_CTBR_RATE, CFG_CTBR_TRUE_J, CFG_DT, CFG_HIST, CFG_JNOM, CFG_RATE_HIST,
     CFG_MAX_THRUST, CFG_MAX_TORQUE, CFG_NMAX, CFG_NMIN, CFG_REPEAT, CFG_SUBSTEPS, CFG_WIND_ON,
     C_DONE, C_EPISODE, C_KEY, C_STEP, N_TERMS, OBS_DIM, OP_OBSERVE, OP_REMEASURE, OP_RESET,
     OP_STEP, PARAM_DIM, P_J, STATE_DIM, TERM_BODY_RATE, TERM_CRASH, TERM_INVALID, TERM_NON_FINITE,
@@ -176,6 +176,12 @@ def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, w
                 x[XD + k] = x[XD + k - 4]
             for k in range(4):
                 x[XD + k] = a[k]
+        nw = 3 * int(cfg[CFG_RATE_HIST])
+        if nw > 0:  # rate history: the rates the last observation showed, most recent first
+            for k in range(nw - 1, 2, -1):
+                x[XD + nh + k] = x[XD + nh + k - 3]
+            for k in range(3):
+                x[XD + nh + k] = x[X_GYRO + k]
         # the action is held for CFG_REPEAT control periods (decision rate ctrl_freq / repeat);
         # the ctbr rate loop, wind, events, IMU and termination checks run every period;
         # reward terms are the means over the periods flown (the termination term: its value)

@@ -18,7 +18,8 @@ from quad_env.envs import task as T
 from quad_env import records as rec
 from quad_env.envs.core import ObsOptions
 
-ALL_ON = dict(preview_steps=3, preview_dt=0.2, action_history=4, privileged=True)
+ALL_ON = dict(preview_steps=3, preview_dt=0.2, action_history=4, rate_history=2,
+              privileged=True)
 
 
 def _actions(n, seed=0, lo=-0.3, hi=0.3):
@@ -38,11 +39,12 @@ def test_default_layout_is_the_shipped_one():
 def test_layout_names_every_entry_and_tiles_the_observation():
     env = gym.make("quad_env/RandomTrack-v0", obs_options=ALL_ON)
     L = env.unwrapped.obs_layout
-    dim = 50 + 6 * 3 + 4 * 4 + rec.PRIVILEGED_DIM
+    dim = 50 + 6 * 3 + 4 * 4 + 3 * 2 + rec.PRIVILEGED_DIM
     assert env.observation_space.shape == (dim,)
     assert L["preview_position"] == slice(50, 59) and L["preview_velocity"] == slice(59, 68)
     assert L["action_history"] == slice(68, 84)
-    assert L["privileged"] == slice(84, dim)
+    assert L["rate_history"] == slice(84, 90)
+    assert L["privileged"] == slice(90, dim)
     # the fields (all but the umbrella "privileged") tile [0, dim) without gaps or overlaps
     cover = np.zeros(dim, int)
     for name, sl in L.items():
@@ -131,6 +133,50 @@ def test_action_history_is_the_last_actions_most_recent_first():
         np.testing.assert_array_equal(hist[0], obs[L["previous_action"]])
     obs, _ = env.reset()
     np.testing.assert_array_equal(obs[L["action_history"]], 0.0)
+
+
+@pytest.mark.parametrize("imu, repeat", [(False, 1), (True, 2)])
+def test_rate_history_is_the_observed_rates_of_the_decisions_before(imu, repeat):
+    """Entry j of the rate history is the ``body_rates`` observation of j + 1 decisions ago
+    (the gyro's, bias estimate removed, when the IMU is on), bit for bit; zeros before the
+    episode's start and after a reset."""
+    H = 3
+    env = gym.make("quad_env/Hover-v0", imu=imu, action_repeat=repeat,
+                   obs_options=dict(rate_history=H, action_history=1))
+    L = env.unwrapped.obs_layout
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs[L["rate_history"]], 0.0)
+    seen = [obs[L["body_rates"]].copy()]
+    a = _actions(6, seed=3)
+    for k in range(6):
+        obs, *_ = env.step(a[k])
+        hist = obs[L["rate_history"]].reshape(H, 3)
+        for j in range(H):
+            want = seen[-1 - j] if j < len(seen) else np.zeros(3, np.float32)
+            np.testing.assert_array_equal(hist[j], want)
+        np.testing.assert_array_equal(obs[L["action_history"]], a[k])  # the rings do not mix
+        seen.append(obs[L["body_rates"]].copy())
+    assert np.abs(np.array(seen)).max() > 0.01  # the rates moved: the check above can fail
+    obs, _ = env.reset()
+    np.testing.assert_array_equal(obs[L["rate_history"]], 0.0)
+
+
+def test_rate_history_shows_the_inertia():
+    """What the option is for: the rate change over one decision under the same roll torque
+    (from rest, true rates) is inversely proportional to the inertia, so a memoryless actor that
+    sees it can tell the 51x airframe from the nominal one."""
+    base = QuadrotorParams.mambo()
+    change = []
+    for scale in (1.0, 51.0):
+        env = gym.make("quad_env/Hover-v0", params=base.replace(inertia=base.inertia * scale),
+                       obs_options=dict(rate_history=1))
+        L = env.unwrapped.obs_layout
+        env.reset(seed=0)
+        for _ in range(3):
+            obs, *_ = env.step(np.array([0.0, 0.3, 0.0, 0.0], np.float32))
+        change.append(obs[L["body_rates"]][0] - obs[L["rate_history"]][0])
+    assert change[0] > 0.0
+    assert change[0] / change[1] == pytest.approx(51.0, rel=0.02)
 
 
 @pytest.mark.parametrize("randomize", [False, True])
@@ -496,6 +542,8 @@ def test_aggressiveness_also_scales_the_randomized_wind_and_aerodynamics():
     (dict(obs_options={"preview_steps": 2.5}), "preview_steps"),
     (dict(obs_options={"preview_dt": 0.0}), "preview_dt"),
     (dict(obs_options={"action_history": 100}), "action_history"),
+    (dict(obs_options={"rate_history": -1}), "rate_history"),
+    (dict(obs_options={"rate_history": 1.5}), "rate_history"),
     (dict(obs_options={"privileged": "yes"}), "privileged"),
     (dict(action_repeat=0), "action_repeat"),
     (dict(action_repeat=2.0), "action_repeat"),
@@ -517,6 +565,8 @@ def test_obs_options_dataclass():
     o = ObsOptions(preview_steps=2, action_history=1, privileged=True)
     assert o.extra_dim == 12 + 4 + rec.PRIVILEGED_DIM
     assert o.layout()["privileged"].stop == 50 + o.extra_dim
+    rings = ObsOptions(action_history=2, rate_history=3)
+    assert rings.history_dim == rings.extra_dim == 4 * 2 + 3 * 3
 
 
 def test_privileged_wind_is_the_wind_info_reports():

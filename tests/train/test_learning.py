@@ -176,6 +176,7 @@ def test_curriculum_schedule_and_application(tmp_path):
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-tilt-end2"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-end2"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-stop"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-stop-rates"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
@@ -228,7 +229,7 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         # 1 m, session 13's catch-up entry too but at 5 m for 3 s after the track's start
         # (session 14's -end2 entries: 2 m outside the window)
         one_metre = entry.endswith(("-heavy", "-catchup", "-catchup-light", "-tilt",
-                                    "-tilt-gentle", "-stop"))
+                                    "-tilt-gentle", "-stop", "-stop-rates"))
         two_metre = entry.endswith("-end2")
         assert hp["env_kwargs"]["max_position_error"] == (
             1.0 if one_metre else 2.0 if two_metre else 4.0)
@@ -239,9 +240,19 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     if entry.endswith("-catchup-light"):  # light at t = 0, helices above 1 m
         assert hp["env_kwargs"]["randomize"]["inertia"] == [0.7, 2.0]
         assert hp["env_kwargs"]["track_options"]["family_min_altitude"] == 1.0
-    tilt = "-tilt" in entry or entry.endswith("-stop")
+    stop = entry.endswith(("-stop", "-stop-rates"))
+    tilt = "-tilt" in entry or stop
     # session 15: -stop counts the tilt the vehicle will reach before it can stop its rate
-    assert hp["env_kwargs"].get("tilt_cost_stopping", False) is entry.endswith("-stop")
+    assert hp["env_kwargs"].get("tilt_cost_stopping", False) is stop
+    # session 16: -stop-rates also observes the rates of the last 4 decisions (actor and
+    # evaluation env alike); no other entry observes it
+    rates = 4 if entry.endswith("-stop-rates") else 0
+    for kwargs in (hp["env_kwargs"], hp["eval_env_kwargs"]):
+        assert kwargs["obs_options"].get("rate_history", 0) == rates
+    if "-catchup" in entry:  # otherwise the catch-up entry's observation
+        assert {**hp["env_kwargs"]["obs_options"], "rate_history": 0} == {
+            "preview_steps": 5, "preview_dt": 0.1, "action_history": 4, "privileged": True,
+            "rate_history": 0}
     if tilt:  # session 14: tilt beyond the default 30 degrees costs 1 per rad
         assert hp["env_kwargs"]["reward_weights"]["tilt"] == 1.0
         assert "tilt_cost_angle" not in hp["env_kwargs"]  # the default 30 degrees

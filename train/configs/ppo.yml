@@ -557,7 +557,7 @@ quad_env/RandomTrack-v0:scratch-tt100-catchup-end2:
 
 # Session 15: the tilt cost counts the tilt the vehicle will reach before its rotors can stop
 # the roll and pitch rate (`tilt_cost_stopping`: tilt + J w_t^2 / (2 tau_max) while the tilt
-# grows, true inertia). Session 14's shipped model builds up a 3 rad/s roll rate after the
+# grows, true inertia). Session 13's shipped model builds up a 3 rad/s roll rate after the
 # figure8-uncertain jump, which the 51x airframe (9.5 rad/s^2) needs 0.47 rad to stop: the
 # plain tilt cost charges for that only once the overshoot has happened.
 quad_env/RandomTrack-v0:scratch-tt100-catchup-stop:
@@ -565,3 +565,21 @@ quad_env/RandomTrack-v0:scratch-tt100-catchup-stop:
   env_kwargs:
     <<: *catchup_tilt_env
     tilt_cost_stopping: true
+
+# ... and the observed body rates of the last 4 decisions (`rate_history`, session 16). The
+# actor sees the current rates and its past actions but not the rates those actions gave, so a
+# memoryless MLP cannot measure the angular acceleration per unit torque, that is the inertia
+# (0.7-60x). Session 13's model re-flown on figure8-uncertain rolls and pitches with a growing
+# ~1.2 s oscillation after the jump (tilt peaks 30, 25, 42, 64 degrees, rotors saturated from
+# 12.2 s, down at 15 s): an attitude gain right for the light airframe and too high for the
+# heavy one. With 4 past rates the finite differences show it (DATT's adaptation from history).
+quad_env/RandomTrack-v0:scratch-tt100-catchup-stop-rates:
+  <<: *scratch_tt100_catchup
+  env_kwargs:
+    <<: *catchup_tilt_env
+    tilt_cost_stopping: true
+    obs_options: &rates_obs {preview_steps: 5, preview_dt: 0.1, action_history: 4, rate_history: 4, privileged: true}
+  eval_env_kwargs:
+    action_type: thrust_torque
+    action_repeat: 2
+    obs_options: *rates_obs
