@@ -177,6 +177,7 @@ def test_curriculum_schedule_and_application(tmp_path):
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-end2"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-stop"),
     (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-stop-rates"),
+    (None, "quad_env/RandomTrack-v0:scratch-tt100-catchup-stop-oracle"),
 ])
 def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     hp, key = load_hyperparams("ppo", "quad_env/RandomTrack-v0", "scratch", entry=entry)
@@ -213,7 +214,8 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     assert summary["history"] and summary["history"][0]["track"] == "hover"
     model = PPO.load(tmp_path / "run" / "model.zip", device="cpu")
     assert isinstance(model.policy, AsymmetricActorCriticPolicy)
-    assert model.policy.privileged is not None
+    # session 16's oracle experiment: the actor reads the privileged block too
+    assert (model.policy.privileged is None) is entry.endswith("-stop-oracle")
     # the run's code-free policy files exist and load without any pickle
     assert (tmp_path / "run" / "policy.safetensors").exists()
     from policies.pretrained import load_run
@@ -229,7 +231,8 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
         # 1 m, session 13's catch-up entry too but at 5 m for 3 s after the track's start
         # (session 14's -end2 entries: 2 m outside the window)
         one_metre = entry.endswith(("-heavy", "-catchup", "-catchup-light", "-tilt",
-                                    "-tilt-gentle", "-stop", "-stop-rates"))
+                                    "-tilt-gentle", "-stop", "-stop-rates",
+                                    "-stop-oracle"))
         two_metre = entry.endswith("-end2")
         assert hp["env_kwargs"]["max_position_error"] == (
             1.0 if one_metre else 2.0 if two_metre else 4.0)
@@ -240,7 +243,7 @@ def test_new_yaml_entries_resolve_and_train(tmp_path, residual, entry):
     if entry.endswith("-catchup-light"):  # light at t = 0, helices above 1 m
         assert hp["env_kwargs"]["randomize"]["inertia"] == [0.7, 2.0]
         assert hp["env_kwargs"]["track_options"]["family_min_altitude"] == 1.0
-    stop = entry.endswith(("-stop", "-stop-rates"))
+    stop = entry.endswith(("-stop", "-stop-rates", "-stop-oracle"))
     tilt = "-tilt" in entry or stop
     # session 15: -stop counts the tilt the vehicle will reach before it can stop its rate
     assert hp["env_kwargs"].get("tilt_cost_stopping", False) is stop

@@ -583,3 +583,16 @@ quad_env/RandomTrack-v0:scratch-tt100-catchup-stop-rates:
     action_type: thrust_torque
     action_repeat: 2
     obs_options: *rates_obs
+
+# An oracle experiment, not a model to compare with the adaptive controller as equals
+# (session 16): `-stop` with the actor reading the whole observation, the privileged block
+# included (`privileged=None`: the true mass and inertia ratios, the motor lag, the wind and
+# the time to the next parameter event). Does a policy that is told the inertia fly
+# figure8-uncertain? If it does, an inertia estimate for the actor is what the other entries
+# miss; if not, the rest of the training setup is.
+quad_env/RandomTrack-v0:scratch-tt100-catchup-stop-oracle:
+  <<: *scratch_tt100_catchup
+  env_kwargs:
+    <<: *catchup_tilt_env
+    tilt_cost_stopping: true
+  policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[128, 128]), log_std_init=-1.0, privileged=None)"
