@@ -569,10 +569,11 @@ quad_env/RandomTrack-v0:scratch-tt100-catchup-stop:
 # ... and the observed body rates of the last 4 decisions (`rate_history`, session 16). The
 # actor sees the current rates and its past actions but not the rates those actions gave, so a
 # memoryless MLP cannot measure the angular acceleration per unit torque, that is the inertia
-# (0.7-60x). Session 13's model re-flown on figure8-uncertain rolls and pitches with a growing
-# ~1.2 s oscillation after the jump (tilt peaks 30, 25, 42, 64 degrees, rotors saturated from
-# 12.2 s, down at 15 s): an attitude gain right for the light airframe and too high for the
-# heavy one. With 4 past rates the finite differences show it (DATT's adaptation from history).
+# (0.7-60x). The shipped model (session 14's -tilt seed 0) re-flown on figure8-uncertain
+# rolls and pitches with a growing ~1.2 s oscillation after the jump (tilt peaks 30, 25, 42,
+# 64 degrees, rotors saturated from 12.2 s, down at 15 s): an attitude gain right for the
+# light airframe and too high for the heavy one. With 4 past rates the finite differences
+# show it (DATT's adaptation from history).
 quad_env/RandomTrack-v0:scratch-tt100-catchup-stop-rates:
   <<: *scratch_tt100_catchup
   env_kwargs:
