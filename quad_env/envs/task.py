@@ -121,6 +121,24 @@ def _copy_final(i, obs, Y, fobs, fY):
 
 
 @nb.njit(inline="always", **_JIT)
+def _push_histories(x, a, cfg):
+    """Push this decision's action and the rates its observation showed onto the vehicle's
+    history rings (``ObsOptions.action_history`` / ``rate_history``, most recent first)."""
+    nh = 4 * int(cfg[CFG_HIST])
+    if nh > 0:
+        for k in range(nh - 1, 3, -1):
+            x[XD + k] = x[XD + k - 4]
+        for k in range(4):
+            x[XD + k] = a[k]
+    nw = 3 * int(cfg[CFG_RATE_HIST])
+    if nw > 0:
+        for k in range(nw - 1, 2, -1):
+            x[XD + nh + k] = x[XD + nh + k - 3]
+        for k in range(3):
+            x[XD + nh + k] = x[X_GYRO + k]
+
+
+@nb.njit(inline="always", **_JIT)
 def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, wk):
     x = X[i]
     ar = int(cfg[CFG_AUTORESET])
@@ -170,18 +188,7 @@ def _vehicle(i, op, X, C, cfg, act, obs, Y, rew, term, trunc, fobs, fY, U, sc, w
         ncmd = u[U_NCMD:U_NCMD + 4]
         for k in range(4):
             x[X_PREV + k] = a[k]
-        nh = 4 * int(cfg[CFG_HIST])
-        if nh > 0:  # action history, most recent first
-            for k in range(nh - 1, 3, -1):
-                x[XD + k] = x[XD + k - 4]
-            for k in range(4):
-                x[XD + k] = a[k]
-        nw = 3 * int(cfg[CFG_RATE_HIST])
-        if nw > 0:  # rate history: the rates the last observation showed, most recent first
-            for k in range(nw - 1, 2, -1):
-                x[XD + nh + k] = x[XD + nh + k - 3]
-            for k in range(3):
-                x[XD + nh + k] = x[X_GYRO + k]
+        _push_histories(x, a, cfg)
         # the action is held for CFG_REPEAT control periods (decision rate ctrl_freq / repeat);
         # the ctbr rate loop, wind, events, IMU and termination checks run every period;
         # reward terms are the means over the periods flown (the termination term: its value)
