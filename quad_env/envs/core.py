@@ -230,15 +230,14 @@ class EnvConfig:
                                 for v in np.broadcast_to(ctbr_gains, (3,)))
 
     def _resolve_learning(self, o: EnvOptions) -> None:
-        obs_options = o.obs_options
-        action_repeat, position_exp_scale = o.action_repeat, o.position_exp_scale
-        self.obs_options = ObsOptions.from_any(obs_options)
-        action_repeat = _count("action_repeat", action_repeat)
-        self.action_repeat = int(action_repeat)
+        self.obs_options = ObsOptions.from_any(o.obs_options)
+        self.action_repeat = int(_count("action_repeat", o.action_repeat))
         # env steps of one scenario duration: each env step flies action_repeat control periods
         self.default_max_episode_steps = -(-self.default_max_episode_steps // self.action_repeat)
-        self.position_exp_scale = _num("position_exp_scale", position_exp_scale, positive=True)
-        self.tilt_cost_angle = _num("tilt_cost_angle", o.tilt_cost_angle, lo=0.0, hi=math.pi)
+        self.position_exp_scale = _num("position_exp_scale", o.position_exp_scale, positive=True)
+        self.tilt_cost_angle = _num("tilt_cost_angle", o.tilt_cost_angle, lo=0.0)
+        if self.tilt_cost_angle >= math.pi:
+            raise ValueError(f"tilt_cost_angle must be in [0, pi) rad, got {o.tilt_cost_angle!r}")
         self.tilt_cost_stopping = _flag("tilt_cost_stopping", o.tilt_cost_stopping)
         self.obs_layout = self.obs_options.layout()
         self.obs_dim = rec.OBS_DIM + self.obs_options.extra_dim
@@ -253,8 +252,7 @@ class EnvConfig:
     # ------------------------------------------------------------------------------------------
     def _bounds(self) -> tuple[np.ndarray, np.ndarray]:
         o = self.obs_options
-        return rec.obs_bounds(self, o.preview_steps, o.action_history, o.privileged,
-                              o.rate_history)
+        return rec.obs_bounds(self, o.preview_steps, o.action_history, o.privileged, o.rate_history)
 
     def pack(self, autoreset: int, max_episode_steps: int | None) -> np.ndarray:
         """The float64 ``cfg`` vector of the kernels (``max_episode_steps`` in env steps), then

@@ -121,7 +121,7 @@ class EnvOptions:
     position_exp_scale: float = _opt(0.5, "`s` of the bounded tracking term (m).")
     tilt_cost_angle: float = _opt(math.radians(30.0), "the tilt (the body z axis's angle from "
                                   "the vertical, rad) above which the `tilt` reward term "
-                                  "costs, in [0, pi]; default 30 degrees.")
+                                  "costs, in [0, pi); default 30 degrees.")
     tilt_cost_stopping: bool = _opt(False, "`True`: the `tilt` term counts, while the tilt "
                                     "grows, the tilt at which the rotors' full differential "
                                     "torque can stop the roll and pitch rate (the tilt plus "

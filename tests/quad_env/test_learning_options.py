@@ -549,6 +549,7 @@ def test_aggressiveness_also_scales_the_randomized_wind_and_aerodynamics():
     (dict(action_repeat=2.0), "action_repeat"),
     (dict(position_exp_scale=0.0), "position_exp_scale"),
     (dict(tilt_cost_angle=-0.1), "tilt_cost_angle"),
+    (dict(tilt_cost_angle=math.pi), "tilt_cost_angle"),
     (dict(tilt_cost_angle=3.2), "tilt_cost_angle"),
     (dict(tilt_cost_angle=float("nan")), "tilt_cost_angle"),
     (dict(tilt_cost_stopping=1), "tilt_cost_stopping"),
